@@ -1,0 +1,1 @@
+"""The `bidexhd` command line."""

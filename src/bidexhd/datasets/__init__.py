@@ -1,0 +1,1 @@
+"""Adapters that turn human motion sources (GRAB/MyoDM, TACO, procedural) into Demonstrations."""

@@ -1,0 +1,1 @@
+"""Small numeric helpers shared by every package."""
