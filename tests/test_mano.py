@@ -93,7 +93,7 @@ def test_posed_joints_are_finite_distinct_and_wrist_is_trans(right):
     gaps = np.linalg.norm(joints[:, :, None] - joints[:, None], axis=-1) + np.eye(21)
     assert gaps.min() > 1e-3
     bone = np.linalg.norm(joints[:, 4] - joints[:, 3], axis=-1)  # thumb tip to its last joint
-    assert (0.005 < bone).all() and (bone < 0.05).all()  # metres, not millimetres
+    assert (bone > 0.005).all() and (bone < 0.05).all()  # metres, not millimetres
 
 
 def test_global_orientation_rotates_about_the_wrist(right):
@@ -127,7 +127,7 @@ def test_model_file_is_read_with_the_safe_unpickler(tmp_path):
             return (print, ("ran",))
 
     (tmp_path / "MANO_RIGHT.pkl").write_bytes(pickle.dumps({"v_template": Evil()}))
-    with pytest.raises(UnsafePickleError, match="builtins.print"):
+    with pytest.raises(UnsafePickleError, match=r"builtins\.print"):
         ManoHand("right", tmp_path)
 
 

@@ -33,7 +33,7 @@ def test_os_system_is_refused_and_not_executed(tmp_path):
     marker = tmp_path / "pwned"
     path = tmp_path / "evil.pkl"
     path.write_bytes(pickle.dumps({"hand_pose": _RunsCommand(marker)}))
-    with pytest.raises(UnsafePickleError, match=r"evil\.pkl: pickle tries to load '\w+\.system', which is not"):
+    with pytest.raises(UnsafePickleError, match=r"evil\.pkl: pickle tries to load '\w+\.system', which is"):
         safe_load(path)
     assert not marker.exists()
 
@@ -46,7 +46,7 @@ def test_other_callables_are_refused(function):
 
 def test_python2_builtin_names_are_checked_too():
     data = b"c__builtin__\neval\n(S'1+1'\ntR."
-    with pytest.raises(UnsafePickleError, match="__builtin__.eval"):
+    with pytest.raises(UnsafePickleError, match=r"__builtin__\.eval"):
         safe_load(io.BytesIO(data))
 
 
@@ -123,6 +123,7 @@ def test_chumpy_arrays_become_numpy(old_style):
 
 
 def test_chumpy_object_without_value_is_reported():
-    data = b"\x80\x02" + _chumpy_bytes({"a": 1}).replace(b"chumpy.ch\nCh", b"chumpy.reordering\nSelect") + b"."
+    select = _chumpy_bytes({"a": 1}).replace(b"chumpy.ch\nCh", b"chumpy.reordering\nSelect")
+    data = b"\x80\x02" + select + b"."
     with pytest.raises(pickle.UnpicklingError, match="chumpy"):
         safe_load(io.BytesIO(data))

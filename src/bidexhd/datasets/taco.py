@@ -31,13 +31,18 @@ _TRIPLET = re.compile(r"^\(([^,]+), ([^,]+), ([^,]+)\)$")
 def parse_triplet(name: str) -> tuple[str, str, str] | None:
     """'(pour in some, teapot, cup)' -> ('pour in some', 'teapot', 'cup'); None if not a triplet."""
     match = _TRIPLET.match(name)
-    return tuple(part.strip() for part in match.groups()) if match else None  # type: ignore[return-value]
+    if match is None:
+        return None
+    action, tool, target = (part.strip() for part in match.groups())
+    return action, tool, target
 
 
 def list_taco_sequences(root: str | Path, actions: Iterable[str] | None = None) -> list[tuple[str, str]]:
     """(triplet folder, sequence folder) pairs, sorted, from Hand_Poses and Object_Poses together."""
     root = Path(root)
-    wanted = set(actions) if actions is not None else None
+    if isinstance(actions, str):
+        actions = [actions]
+    wanted = None if actions is None else set(actions)
     found: set[tuple[str, str]] = set()
     for kind in ("Hand_Poses", "Object_Poses"):
         if not (root / kind).is_dir():
@@ -65,7 +70,8 @@ def _array(value: Any, path: Path, field: str, size: int) -> np.ndarray:
 def _unpickle(path: Path) -> Any:
     try:
         return safe_load(path)
-    except (pickle.UnpicklingError, EOFError, ValueError, TypeError, AttributeError, ImportError) as error:
+    except (pickle.UnpicklingError, EOFError, OSError, ValueError, TypeError, AttributeError, ImportError,
+            RuntimeError) as error:  # whatever a corrupt file raises; UnsafePickleError included
         raise DemonstrationError(path, "<file>", f"not a readable pickle ({error})") from None
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import collections
 import copyreg
+import importlib
 import io
 import pickle
 from pathlib import Path
@@ -47,17 +48,20 @@ def _load_torch_bytes(data: bytes) -> Any:
     return torch.load(io.BytesIO(data), weights_only=True, map_location="cpu")
 
 
+def _numpy_core(submodule: str) -> Any:
+    try:  # numpy 2; there numpy.core is a deprecated alias, so old pickles' names are mapped here
+        return importlib.import_module(f"numpy._core.{submodule}")
+    except ImportError:  # numpy 1
+        return importlib.import_module(f"numpy.core.{submodule}")
+
+
 def _numpy_global(module: str, name: str) -> Any:
     if module == "numpy" and name in {"ndarray", "dtype"}:
         return getattr(np, name)
     if module in {"numpy.core.multiarray", "numpy._core.multiarray"} and name in {"_reconstruct", "scalar"}:
-        from numpy._core import multiarray  # numpy.core is a deprecated alias in numpy 2
-
-        return getattr(multiarray, name)
+        return getattr(_numpy_core("multiarray"), name)
     if module in {"numpy.core.numeric", "numpy._core.numeric"} and name == "_frombuffer":
-        from numpy._core import numeric
-
-        return numeric._frombuffer
+        return _numpy_core("numeric")._frombuffer
     return None
 
 
