@@ -40,8 +40,7 @@ class ProceduralFeatures:
     grasp_point: np.ndarray
     """rim: rim top on +x; loop/pistol: grip centre; bar: where the handle is held."""
     grasp_size: float
-    """rim: rim height above the origin plane is in grasp_point, this is the wall thickness; loop/pistol:
-    grip length; bar: handle width."""
+    """rim: wall thickness; loop/pistol: grip length; bar: handle width."""
     tip: np.ndarray
     """The point that leads the action: lip on -x, spout, nozzle or bristle centre."""
     opening: np.ndarray
@@ -76,7 +75,9 @@ def _prism(c0, c1, half0, half1) -> np.ndarray:
 def _frustum(c0, c1, r0: float, r1: float, n: int = 16, phase: float = 0.0) -> np.ndarray:
     c0, c1 = np.asarray(c0, float), np.asarray(c1, float)
     axis = (c1 - c0) / np.linalg.norm(c1 - c0)
-    u = np.cross(axis, [0.0, 1.0, 0.0]) if abs(axis[1]) < 0.9 else np.cross(axis, [1.0, 0.0, 0.0])
+    # Angle 0 on +x for vertical axes, so rings line up with the wall slabs of `_shell`.
+    ref = np.array([1.0, 0.0, 0.0]) if abs(axis[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+    u = ref - (ref @ axis) * axis
     u /= np.linalg.norm(u)
     v = np.cross(axis, u)
     ang = phase + 2 * np.pi * np.arange(n) / n
@@ -107,6 +108,18 @@ def _base(profile, thick: float, n: int) -> np.ndarray:
     (r0, z0), (r1, z1) = profile[0], profile[1]
     dr_dz, d_z = (r1 - r0) / (z1 - z0), (z1 - z0) / np.hypot(r1 - r0, z1 - z0)
     return _frustum([0, 0, 0], [0, 0, thick], r0, r0 + thick * dr_dz - 0.5 * WALL / d_z, n)
+
+
+def _hull(points: np.ndarray) -> trimesh.Trimesh:
+    """Convex hull as an outward-wound mesh; scipy directly, several times faster than trimesh's."""
+    hull = ConvexHull(points)
+    faces = hull.simplices.copy()
+    tri = points[faces]
+    flip = np.einsum("ij,ij->i", np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), hull.equations[:, :3]) < 0
+    faces[flip] = faces[flip][:, ::-1]
+    index = np.full(len(points), -1)
+    index[hull.vertices] = np.arange(len(hull.vertices))
+    return trimesh.Trimesh(points[hull.vertices], index[faces], process=False)
 
 
 def _lerp(lo: float, hi: float, frac: float) -> float:
@@ -157,7 +170,9 @@ def _cup(f, g):
 def _teapot(f, g):
     r, h = _lerp(0.06, 0.08, f), _lerp(0.09, 0.12, g)
     r_open, collar = 0.5 * r, 0.012
-    profile = [(0.72 * r, 0.0), (r, 0.45 * h), (r_open, h), (r_open, h + collar)]
+    profile = [(0.72 * r, 0.0), (r, 0.45 * h), (r_open, h)]
+    # The collar turns away from the cavity, so it reaches down into the shoulder instead of chaining.
+    collar_profile = [(r_open, h - 0.006), (r_open, h + collar)]
 
     def radius_at(z):  # outer body radius, for where the handle arms start
         if z <= 0.45 * h:
@@ -168,7 +183,7 @@ def _teapot(f, g):
     spout0 = np.array([-0.85 * r, 0, 0.35 * h])
     spout1 = np.array([-r - 0.045, 0, 0.92 * h])
     x_grip = r + 0.03
-    pieces = [_base(profile, 0.005, 9), *_shell(profile, 9), _frustum(spout0, spout1, 0.013, 0.005, 12),
+    pieces = [_base(profile, 0.005, 9), *_shell(profile, 9), *_shell(collar_profile, 9), _frustum(spout0, spout1, 0.013, 0.005, 12),
               *_loop_handle(radius_at, 0.25 * h, 0.75 * h, x_grip, 0.014, 0.011)]
     feats = dict(grasp="loop", grasp_point=(x_grip, 0, 0.5 * h), grasp_size=0.5 * h, tip=spout1,
                  opening=(0, 0, h + collar), radius=r_open)
@@ -233,8 +248,9 @@ def _spoon(f, g):
     # Lower half of an ellipsoid with a small flat sole, so the spoon does not roll.
     rings = [(0.45, 0.0), (0.75, 0.35), (0.93, 0.68), (1.0, 1.0)]
     bowl = np.vstack([np.c_[s * a * np.cos(ang), s * b * np.sin(ang), np.full(16, zf * c)] for s, zf in rings])
-    pieces = [bowl, _bar((0.8 * a, 0, 0.9 * c), (a + lh, 0, 0.002), 0.012, 0.004)]
-    grasp = np.array([a + 0.6 * lh, 0, 0.9 * c + 0.6 * (0.002 - 0.9 * c) + 0.001])
+    p0, p1 = np.array([0.8 * a, 0, 0.9 * c]), np.array([a + lh, 0, 0.002])
+    pieces = [bowl, _bar(p0, p1, 0.012, 0.004)]
+    grasp = p0 + 0.6 * (p1 - p0)
     feats = dict(grasp="bar", grasp_point=grasp, grasp_size=0.012, tip=(0, 0, c), opening=(0, 0, c), radius=b)
     return pieces, feats
 
@@ -267,7 +283,7 @@ def _build(name: str) -> tuple[tuple[np.ndarray, ...], np.ndarray, np.ndarray, P
         raise KeyError(f"'{name}' is not a procedural mesh name (classes: {', '.join(PROCEDURAL_CLASSES)})")
     category, variant = parsed
     raw, feats = _BUILDERS[category](_F[variant], _G[variant])
-    hulls = [trimesh.convex.convex_hull(piece) for piece in raw]
+    hulls = [_hull(np.asarray(piece, dtype=float)) for piece in raw]
     points = np.vstack([h.vertices for h in hulls])
     centre = (points.min(axis=0) + points.max(axis=0)) / 2
     for hull in hulls:
