@@ -1,0 +1,140 @@
+"""BiDexHD per-side reward of the two-stage teacher task (paper §4.3: appro, lift, bonus, align, track, total).
+
+One call of `side_reward` scores one side: the left hand against the target object or the right hand
+against the tool. Every input is a batched tensor (N, ...) on one device; nothing loops over envs.
+
+Definitions (g = grasp centre, x/q = object position/quaternion, x̂_0/q̂_0 = reference pose,
+x_0 = the object's initial position in the simulator, x̂_i = current tracking target):
+
+- r_appro = −‖x_w − g‖ − w_r Σ_tips ‖x_ft − g‖
+- r_lift  = (r_pos + w_q r_quat) · 1(‖x_w − g‖ ≤ λ_w ∧ Σ‖x_ft − g‖ ≤ λ_ft)      (∨ with gate="or")
+  r_pos   = max(1 − ‖x − x̂_0‖ / ‖x_0 − x̂_0‖, 0),  r_quat = −D_quat(q, q̂_0)
+- r_bonus = 1 / (1 + ‖x − x̂_0‖) if ‖x − x̂_0‖ ≤ ε_succ else 0
+- r_track = exp(−w_t ‖x − x̂_i‖) in stage 2, else 0
+
+Stage 2 keeps r_align: the paper writes r_total = r_align + w_4 r_track for both stages, so after the
+switch r_lift and r_bonus still pull the object towards the *first* reference pose x̂_0 while r_track
+pulls it along the trajectory. That is the default; `align_in_stage2=False` pays r_align in stage 1
+only (closer to the public code, where the tracking term replaces the lift term).
+
+The r_* entries of the result are the terms as paid after ablations (a switched-off term is zero);
+the d_* entries and the boolean masks are diagnostics computed regardless.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import torch
+from torch import Tensor
+
+
+@dataclass(kw_only=True)
+class RewardConfig:
+    w_r: float = 2.0
+    """Weight of the fingertip distance sum in r_appro (paper Table 3)."""
+    w_t: float = 15.0
+    """Sharpness of the tracking exponential, per metre (paper Table 3)."""
+    w_1: float = 0.5
+    """Weight of r_appro in r_align (paper Table 3)."""
+    w_2: float = 1.0
+    """Weight of r_lift in r_align (paper Table 3)."""
+    w_3: float = 1.0
+    """Weight of r_bonus in r_align (paper Table 3)."""
+    w_4: float = 1.0
+    """Weight of r_track in r_total (paper Table 3)."""
+    w_q: float = 0.1
+    """Weight of r_quat (per radian) in r_lift. Not given in the paper. The public code adds 0.2·cos(Δθ),
+    whose mean slope over [0, π] is 0.4/π ≈ 0.13 per rad; 0.1 keeps that strength and bounds the worst
+    case at −0.31, so that satisfying the grasp gate with the object still far from its reference
+    orientation (r_pos ≈ 0 at the start of a lift) costs little and grasping is not discouraged."""
+    lambda_w: float = 0.12
+    """Gate: largest wrist–grasp-centre distance (m) at which r_lift is paid (paper Table 3)."""
+    lambda_ft: float = 0.48
+    """Gate: largest sum of the fingertip–grasp-centre distances (m) at which r_lift is paid (paper Table 3)."""
+    eps_succ: float = 0.1
+    """r_bonus is paid within this distance (m) of the reference position; the same test drives the stage
+    switch (paper: ε_succ = 0.1 for evaluation; the public code trains with 0.05)."""
+    gate: Literal["and", "or"] = "and"
+    """How the two gate conditions combine: "and" (paper) or "or" (public code)."""
+    quat_distance: Literal["angle", "cosine"] = "angle"
+    """D_quat: "angle" = geodesic rotation angle in rad, in [0, π]; "cosine" = 1 − cos(angle), in [0, 2],
+    the shape of the public code's cos(Δθ) term."""
+    min_lift_distance: float = 0.01
+    """Lower bound (m) on ‖x_0 − x̂_0‖ in r_pos: avoids 0/0 when the object starts at its reference and
+    keeps r_pos a ramp (1 at the reference, 0 one bound away) instead of a step there."""
+    use_stage1: bool = True
+    """False = the "w/o stage-1" ablation: no r_align at all, only w_4 r_track; the stage machine then
+    switches to stage 2 after `free_steps` steps (pass it to StageTracker)."""
+    free_steps: int = 100
+    """Free-exploration steps before tracking starts in the w/o stage-1 ablation (not given in the paper;
+    2 s at 50 Hz)."""
+    use_grasp_centre: bool = True
+    """False = the "w/o gc" ablation: the object's geometric centre replaces the functional grasp centre in
+    r_appro and in the gate (side_reward then needs `geometric_centre`)."""
+    use_bonus: bool = True
+    """False = the "w/o bonus" ablation: r_bonus is zero (the stage switch still uses the ε_succ test)."""
+    align_in_stage2: bool = True
+    """Keep paying r_align in stage 2 (paper). False pays it only before the switch."""
+
+
+def quat_angle(q1: Tensor, q2: Tensor) -> Tensor:
+    """Geodesic angle (rad, in [0, π]) between rotations given as w-x-y-z quaternions (..., 4).
+
+    atan2 of the relative quaternion is accurate near zero (acos of a dot product is not) and needs no
+    normalisation; |w| makes q and −q the same rotation.
+    """
+    w1, v1 = q1[..., :1], q1[..., 1:]
+    w2, v2 = q2[..., :1], q2[..., 1:]
+    w = (q1 * q2).sum(-1)
+    v = w1 * v2 - w2 * v1 - torch.linalg.cross(v1, v2, dim=-1)
+    return 2 * torch.atan2(torch.linalg.vector_norm(v, dim=-1), w.abs())
+
+
+def side_reward(config: RewardConfig, *, wrist_pos: Tensor, fingertip_pos: Tensor, grasp_centre: Tensor,
+                object_pos: Tensor, object_quat: Tensor, reference_pos: Tensor, reference_quat: Tensor,
+                initial_pos: Tensor, track_target: Tensor, stage2: Tensor,
+                geometric_centre: Tensor | None = None) -> dict[str, Tensor]:
+    """Reward terms of one side for N envs.
+
+    Shapes: wrist_pos, grasp_centre, geometric_centre, object_pos, reference_pos (x̂_0), initial_pos (x_0)
+    and track_target (x̂_i) (N, 3); fingertip_pos (N, m, 3); object_quat and reference_quat (N, 4) w-x-y-z;
+    stage2 (N,) bool. Every returned tensor has shape (N,).
+    """
+    c = config
+    if c.use_grasp_centre:
+        centre = grasp_centre
+    elif geometric_centre is None:
+        raise ValueError("use_grasp_centre=False needs geometric_centre")
+    else:
+        centre = geometric_centre
+
+    d_wrist = torch.linalg.vector_norm(wrist_pos - centre, dim=-1)
+    d_tips = torch.linalg.vector_norm(fingertip_pos - centre.unsqueeze(-2), dim=-1).sum(-1)
+    near_wrist, near_tips = d_wrist <= c.lambda_w, d_tips <= c.lambda_ft
+    gate = near_wrist & near_tips if c.gate == "and" else near_wrist | near_tips
+
+    d_ref = torch.linalg.vector_norm(object_pos - reference_pos, dim=-1)
+    d_init = torch.linalg.vector_norm(initial_pos - reference_pos, dim=-1)
+    angle = quat_angle(object_quat, reference_quat)
+    d_quat = angle if c.quat_distance == "angle" else 1 - torch.cos(angle)
+    within_succ = d_ref <= c.eps_succ
+    d_track = torch.linalg.vector_norm(object_pos - track_target, dim=-1)
+
+    stage2 = stage2.to(torch.bool)
+    paid = ~stage2 if not c.align_in_stage2 else torch.ones_like(stage2)
+    paid = paid & c.use_stage1
+
+    r_appro = (-d_wrist - c.w_r * d_tips) * paid
+    r_pos = (1 - d_ref / d_init.clamp_min(c.min_lift_distance)).clamp_min(0)
+    r_lift = (r_pos - c.w_q * d_quat) * (gate & paid)
+    r_bonus = 1 / (1 + d_ref) * (within_succ & paid & c.use_bonus)
+    r_align = c.w_1 * r_appro + c.w_2 * r_lift + c.w_3 * r_bonus
+    r_track = torch.exp(-c.w_t * d_track) * stage2
+    return {
+        "r_appro": r_appro, "r_lift": r_lift, "r_bonus": r_bonus, "r_align": r_align, "r_track": r_track,
+        "r_total": r_align + c.w_4 * r_track,
+        "d_wrist": d_wrist, "d_tips": d_tips, "d_ref": d_ref, "d_init": d_init, "d_quat": d_quat,
+        "d_track": d_track, "gate": gate, "within_succ": within_succ,
+    }
