@@ -4,11 +4,12 @@ Because every object is assembled from convex pieces (thin wall slabs, discs, bo
 pieces are an exact collision decomposition: no approximate decomposition is needed and vessels keep
 their open cavity. A name is `<class>` (variant 0) or `<class>_<k>`, k = 1..4; variants differ in
 realistic dimensions. Object frame: metres, origin at the bounding-box centre, z up when the object
-rests upright on the table. Everything handled by the right hand has its handle (or grip) on +x.
+rests upright on the table; handles and grips point to +x, and every object is symmetric in y.
 """
 
 from __future__ import annotations
 
+import itertools
 import re
 from dataclasses import dataclass
 from functools import cache
@@ -94,11 +95,11 @@ def _shell(profile, n: int, thickness: float = WALL) -> list[np.ndarray]:
     """
     pieces = []
     ang = 2 * np.pi * np.arange(n + 1) / n
-    for (r0, z0), (r1, z1) in zip(profile[:-1], profile[1:], strict=True):
+    for (r0, z0), (r1, z1) in itertools.pairwise(profile):
         d = np.array([r1 - r0, z1 - z0]) / np.hypot(r1 - r0, z1 - z0)
         inward = np.array([-d[1], d[0]]) * thickness
         section = [(r0, z0), (r1, z1), (r0 + inward[0], z0 + inward[1]), (r1 + inward[0], z1 + inward[1])]
-        for a0, a1 in zip(ang[:-1], ang[1:], strict=True):
+        for a0, a1 in itertools.pairwise(ang):
             pieces.append(np.array([(r * np.cos(a), r * np.sin(a), z) for a in (a0, a1) for r, z in section]))
     return pieces
 
@@ -115,7 +116,8 @@ def _hull(points: np.ndarray) -> trimesh.Trimesh:
     hull = ConvexHull(points)
     faces = hull.simplices.copy()
     tri = points[faces]
-    flip = np.einsum("ij,ij->i", np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), hull.equations[:, :3]) < 0
+    normals = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    flip = np.einsum("ij,ij->i", normals, hull.equations[:, :3]) < 0
     faces[flip] = faces[flip][:, ::-1]
     index = np.full(len(points), -1)
     index[hull.vertices] = np.arange(len(hull.vertices))
@@ -183,7 +185,8 @@ def _teapot(f, g):
     spout0 = np.array([-0.85 * r, 0, 0.35 * h])
     spout1 = np.array([-r - 0.045, 0, 0.92 * h])
     x_grip = r + 0.03
-    pieces = [_base(profile, 0.005, 9), *_shell(profile, 9), *_shell(collar_profile, 9), _frustum(spout0, spout1, 0.013, 0.005, 12),
+    pieces = [_base(profile, 0.005, 9), *_shell(profile, 9), *_shell(collar_profile, 9),
+              _frustum(spout0, spout1, 0.013, 0.005, 12),
               *_loop_handle(radius_at, 0.25 * h, 0.75 * h, x_grip, 0.014, 0.011)]
     feats = dict(grasp="loop", grasp_point=(x_grip, 0, 0.5 * h), grasp_size=0.5 * h, tip=spout1,
                  opening=(0, 0, h + collar), radius=r_open)
@@ -247,7 +250,8 @@ def _spoon(f, g):
     ang = 2 * np.pi * np.arange(16) / 16
     # Lower half of an ellipsoid with a small flat sole, so the spoon does not roll.
     rings = [(0.45, 0.0), (0.75, 0.35), (0.93, 0.68), (1.0, 1.0)]
-    bowl = np.vstack([np.c_[s * a * np.cos(ang), s * b * np.sin(ang), np.full(16, zf * c)] for s, zf in rings])
+    bowl = np.vstack([np.c_[s * a * np.cos(ang), s * b * np.sin(ang), np.full(16, zf * c)]
+                      for s, zf in rings])
     p0, p1 = np.array([0.8 * a, 0, 0.9 * c]), np.array([a + lh, 0, 0.002])
     pieces = [bowl, _bar(p0, p1, 0.012, 0.004)]
     grasp = p0 + 0.6 * (p1 - p0)
@@ -295,8 +299,8 @@ def _build(name: str) -> tuple[tuple[np.ndarray, ...], np.ndarray, np.ndarray, P
         radius=float(feats["radius"]),
         **{k: np.asarray(feats[k], dtype=float) - centre for k in ("grasp_point", "tip", "opening")},
     )
-    for piece in pieces:
-        piece.setflags(write=False)
+    for array in (*pieces, features.grasp_point, features.tip, features.opening):
+        array.setflags(write=False)  # shared through the cache
     return pieces, np.asarray(visual.vertices), np.asarray(visual.faces), features
 
 
