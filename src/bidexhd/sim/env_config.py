@@ -1,0 +1,46 @@
+"""Typed configuration of `BimanualEnv` (paper appendix B.4 and Table 3)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Literal
+
+from bidexhd.sim.metrics import DEFAULT_THRESHOLDS
+from bidexhd.sim.reward import RewardConfig
+from bidexhd.sim.scene import SceneConfig
+from bidexhd.sim.stages import DEFAULT_U
+
+
+@dataclass(kw_only=True)
+class EnvConfig:
+    scene: SceneConfig = field(default_factory=SceneConfig)
+    """Scene: embodiment, colliders, timestep and substeps (control rate)."""
+    reward: RewardConfig = field(default_factory=RewardConfig)
+    """The two-stage reward's weights, gates and ablation switches."""
+    action_mode: Literal["absolute", "delta"] = "absolute"
+    """absolute: actions in [-1, 1] map to joint targets over each joint's range (paper); delta: they move
+    the previous target by `delta_scale` × range per step."""
+    delta_scale: float = 0.05
+    """Largest target change per control step in delta mode, as a fraction of the joint range."""
+    episode_length: int = 300
+    """Control steps per episode (6 s at 50 Hz): time to grasp and lift plus the ~2 s GRAB segments."""
+    u: int = DEFAULT_U
+    """Consecutive control steps both objects must stay within ε_succ of their reference to end stage 1."""
+    f: int | None = None
+    """Control steps per demonstration step in stage 2; None: the smallest integer that replays the data
+    no faster than real time (1 for 50 Hz GRAB data at 50 Hz control, 2 for 30 fps TACO)."""
+    thresholds: tuple[float, ...] = DEFAULT_THRESHOLDS
+    """ε values at which r1 and r2 are measured."""
+    object_noise: float = 0.01
+    """Uniform noise (m) on the objects' initial x and y at reset (as in the public code)."""
+    velocity_scale: float = 0.1
+    """Joint velocities are multiplied by this in observations."""
+    include_targets: bool = True
+    """Add the grasp-centre offsets, the current reference offset and the stage flag to the observation
+    (public code's `relps`); False gives the paper's o_t exactly."""
+    max_objects: int = 64
+    """Size of the one-hot object identifier."""
+    fall_depth: float = 0.05
+    """An object this far below the table top has fallen: the episode ends."""
+    seed: int = 0
+    """Seed of the reset noise."""

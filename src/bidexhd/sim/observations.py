@@ -1,0 +1,49 @@
+"""Per-side observations: the paper's o_t plus the previous action (and, by default, task targets).
+
+Layout, in order (sizes for the default config; `observation_layout` returns the exact list):
+
+| block | size | content |
+|---|---|---|
+| joint_pos | 22 | 6 wrist/arm + 16 hand joint positions, scaled to [-1, 1] by their ranges |
+| joint_vel | 22 | joint velocities × `velocity_scale` |
+| palm_pos, palm_quat | 3, 4 | palm site pose (world, quaternion w-x-y-z) |
+| fingertips | 12 | thumb, index, middle, ring tip positions (world) |
+| obj_pos, obj_quat | 3, 4 | own object pose (left: target object, right: tool) |
+| obj_linvel, obj_angvel | 3, 3 | own object velocities (world) |
+| obj_id | max_objects | one-hot object identifier, stable over the task set |
+| prev_action | 22 | previous action in [-1, 1] |
+| targets (optional) | 19 | grasp centre − palm (3), − each tip (12); reference − object (3); stage-2 flag (1) |
+
+The paper's teacher sees no target; the public code adds the grasp-centre offsets (its `relps`). With
+`include_targets=False` the observation is exactly the paper's o_t plus the previous action.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import Tensor
+
+FIXED_BLOCKS = (("joint_pos", 22), ("joint_vel", 22), ("palm_pos", 3), ("palm_quat", 4), ("fingertips", 12),
+                ("obj_pos", 3), ("obj_quat", 4), ("obj_linvel", 3), ("obj_angvel", 3))
+TARGET_SIZE = 19
+
+
+def observation_layout(max_objects: int, include_targets: bool) -> list[tuple[str, int]]:
+    layout = [*FIXED_BLOCKS, ("obj_id", max_objects), ("prev_action", 22)]
+    if include_targets:
+        layout.append(("targets", TARGET_SIZE))
+    return layout
+
+
+def side_observation(*, joint_pos_scaled: Tensor, joint_vel: Tensor, palm_pos: Tensor, palm_quat: Tensor,
+                     fingertips: Tensor, obj_pos: Tensor, obj_quat: Tensor, obj_linvel: Tensor, obj_angvel: Tensor,
+                     obj_id_onehot: Tensor, prev_action: Tensor, grasp_centre: Tensor | None = None,
+                     reference: Tensor | None = None, stage2: Tensor | None = None) -> Tensor:
+    """Concatenate one side's blocks into (N, size); targets are included when `grasp_centre` is given."""
+    n = palm_pos.shape[0]
+    blocks = [joint_pos_scaled, joint_vel, palm_pos, palm_quat, fingertips.reshape(n, 12), obj_pos, obj_quat,
+              obj_linvel, obj_angvel, obj_id_onehot, prev_action]
+    if grasp_centre is not None:
+        blocks += [grasp_centre - palm_pos, (grasp_centre[:, None] - fingertips).reshape(n, 12), reference - obj_pos,
+                   stage2.to(palm_pos.dtype)[:, None]]
+    return torch.cat(blocks, dim=1)
