@@ -45,7 +45,7 @@ class BimanualEnv:
             raise ValueError("no tasks to run: the task set has no valid tasks for this selection")
         self.taskset, self.num_envs, self.device = taskset, num_envs, torch.device(device)
         self.agents = list(AGENTS)
-        scenes = build_scenes(taskset, self.config.scene, self.tasks)
+        scenes = build_scenes(taskset, self.config.scene, self.tasks[:num_envs])  # only the tasks some env runs
         self.scene = scenes[0]  # index layout shared by every scene (checked by the physics batch)
         self.control_hz = 1.0 / (self.scene.model.opt.timestep * self.scene.config.substeps)
         self.physics = BatchedPhysics([scenes[i % len(scenes)].model for i in range(num_envs)],
@@ -82,7 +82,7 @@ class BimanualEnv:
         for side in AGENTS:
             action = actions[side].detach().to("cpu", torch.float32).clamp(-1.0, 1.0)
             self.targets[side] = self._joint_targets(side, action)
-            ctrl[:, self._side[side].actuators] = self.targets[side].numpy()
+            ctrl[:, self._side[side].actuator_ids] = self.targets[side].numpy()
             self.prev_action[side] = action.to(self.device)
         blown = self.physics.step(ctrl)
         self.episode_step += 1
@@ -127,17 +127,17 @@ class BimanualEnv:
         qpos = self._initial_qpos[env_ids].copy()
         noise = self.config.object_noise
         for side in AGENTS:
-            adr = self._side[side].object_qpos
+            adr = self._side[side].object_qpos_adr
             qpos[:, adr : adr + 2] += self._rng.uniform(-noise, noise, size=(len(env_ids), 2))
         self.physics.set_state(env_ids, qpos)
         ids = torch.as_tensor(env_ids, dtype=torch.long, device=self.device)
         for side in AGENTS:
-            adr = self._side[side].object_qpos
+            adr = self._side[side].object_qpos_adr
             self.initial_obj_pos[side][ids] = torch.as_tensor(qpos[:, adr : adr + 3], dtype=torch.float32,
                                                               device=self.device)
             self.prev_action[side][ids] = 0.0
             self.targets[side][ids.cpu()] = torch.as_tensor(
-                qpos[:, self._side[side].joint_qpos], dtype=torch.float32)
+                qpos[:, self._side[side].qpos_adr], dtype=torch.float32)
         self.episode_step[ids] = 0
         self.stages.reset(ids)
         self._cached = None
@@ -151,10 +151,10 @@ class BimanualEnv:
         for side in AGENTS:
             index = self._side[side]
             low, high = self._ranges[side][:, 0].to(self.device), self._ranges[side][:, 1].to(self.device)
-            q = qpos[:, index.joint_qpos]
+            q = qpos[:, index.qpos_adr]
             side_data = {
                 "joint_pos_scaled": 2.0 * (q - low) / (high - low) - 1.0,
-                "joint_vel": qvel[:, index.joint_dof] * self.config.velocity_scale,
+                "joint_vel": qvel[:, index.dof_adr] * self.config.velocity_scale,
                 "fingertips": torch.stack([sensors[:, slices[f"{side}_tip{k}_pos"]] for k in range(4)], dim=1),
             }
             for name in ("palm_pos", "palm_quat", "obj_pos", "obj_quat", "obj_linvel", "obj_angvel"):

@@ -1,19 +1,57 @@
-"""Batched MuJoCo stepping with `mujoco.rollout` threads: one world per env, no Python loop over worlds.
+"""Batched MuJoCo stepping with `mujoco.rollout`: one world per env, no Python loop over worlds.
 
-Worlds may use different models (one per task: different object meshes) as long as they share a size
-signature. The full physics state (time, qpos, qvel, act, ...) and the sensor values after the last
-substep are kept as (num_envs, ·) arrays that observations and rewards read without copying per world.
+Worlds may use different models (one per task: different object meshes). A `mujoco.rollout` call needs
+all its models to share MuJoCo's full size signature (geoms and meshes included) and MjData made from
+such a model, so worlds are cut into chunks of one model each; `nthread` worker threads run the chunks
+(rollout releases the GIL), each chunk with its own MjData. The full physics state (time, qpos, qvel,
+act, ...) and the sensor values after the last substep are kept as (num_envs, ·) arrays.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 
 import mujoco
 import numpy as np
 from mujoco import rollout
 
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
+
+
+@dataclass
+class _Chunk:
+    """Consecutive work for one thread: worlds that share one model."""
+
+    models: list[mujoco.MjModel]
+    env_ids: np.ndarray
+    data: mujoco.MjData
+    state_out: np.ndarray
+    sensor_out: np.ndarray
+    control: np.ndarray
+
+
+def make_chunks(models: Sequence[mujoco.MjModel], substeps: int, nthread: int) -> list[list[_Chunk]]:
+    """Group worlds by model, split big groups so every thread gets work, balance chunks over threads."""
+    by_model: dict[int, list[int]] = {}
+    for env, model in enumerate(models):
+        by_model.setdefault(id(model), []).append(env)
+    largest = math.ceil(len(models) / nthread)
+    pieces = [ids[i : i + largest] for ids in by_model.values() for i in range(0, len(ids), largest)]
+    per_thread: list[list[_Chunk]] = [[] for _ in range(nthread)]
+    load = [0] * nthread
+    for ids in sorted(pieces, key=len, reverse=True):
+        model = models[ids[0]]
+        nstate = mujoco.mj_stateSize(model, STATE_SPEC)
+        chunk = _Chunk([model] * len(ids), np.array(ids), mujoco.MjData(model),
+                       np.zeros((len(ids), substeps, nstate)), np.zeros((len(ids), substeps, model.nsensordata)),
+                       np.zeros((len(ids), substeps, model.nu)))
+        thread = int(np.argmin(load))
+        per_thread[thread].append(chunk)
+        load[thread] += len(ids)
+    return [chunks for chunks in per_thread if chunks]
 
 
 class BatchedPhysics:
@@ -28,19 +66,20 @@ class BatchedPhysics:
                 raise ValueError(f"world {i}: model size signature differs from world 0 (nq, nv, nu, na, nsensor)")
         self.num_envs = len(self.models)
         self.substeps = substeps
-        self.nthread = max(1, nthread)
         self.max_qvel = max_qvel
         self.nstate = mujoco.mj_stateSize(first, STATE_SPEC)
         self.qpos_slice = slice(1, 1 + first.nq)
         self.qvel_slice = slice(1 + first.nq, 1 + first.nq + first.nv)
-        self.datas = [mujoco.MjData(first) for _ in range(self.nthread)]
-        self._scratch = {}  # per-model MjData for mj_forward after resets
         self.state = np.zeros((self.num_envs, self.nstate))
         self.sensordata = np.zeros((self.num_envs, first.nsensordata))
-        self._state_out = np.zeros((self.num_envs, substeps, self.nstate))
-        self._sensor_out = np.zeros((self.num_envs, substeps, first.nsensordata))
-        self._control = np.zeros((self.num_envs, substeps, first.nu))
-        self._runner = rollout.Rollout(nthread=self.nthread) if self.nthread > 1 else None
+        self.timestep = np.array([m.opt.timestep for m in self.models])
+        self.threads = make_chunks(self.models, substeps, max(1, nthread))
+        self._pool = ThreadPoolExecutor(len(self.threads)) if len(self.threads) > 1 else None
+        self._ctrl = np.zeros((self.num_envs, first.nu))
+
+    @property
+    def nthread(self) -> int:
+        return len(self.threads)
 
     @property
     def qpos(self) -> np.ndarray:
@@ -50,35 +89,35 @@ class BatchedPhysics:
     def qvel(self) -> np.ndarray:
         return self.state[:, self.qvel_slice]
 
+    def _run(self, chunks: list[_Chunk]) -> None:
+        for chunk in chunks:
+            chunk.control[:] = self._ctrl[chunk.env_ids, None, :]  # skip_checks wants every substep's control
+            rollout.rollout(chunk.models, chunk.data, self.state[chunk.env_ids], chunk.control, nstep=self.substeps,
+                            state=chunk.state_out, sensordata=chunk.sensor_out, skip_checks=True)
+            self.state[chunk.env_ids] = chunk.state_out[:, -1]
+            self.sensordata[chunk.env_ids] = chunk.sensor_out[:, -1]
+
     def step(self, ctrl: np.ndarray) -> np.ndarray:
         """Advance every world; return a bool mask of worlds whose physics blew up (state left as is)."""
         time_before = self.state[:, 0].copy()
-        self._control[:] = ctrl[:, None, :]  # skip_checks needs the control spelled out for every substep
-        kwargs = dict(control=self._control, nstep=self.substeps, state=self._state_out,
-                      sensordata=self._sensor_out, skip_checks=True)
-        initial = np.ascontiguousarray(self.state)
-        if self._runner is not None:
-            self._runner.rollout(self.models, self.datas, initial, **kwargs)
+        self._ctrl[:] = ctrl
+        if self._pool is None:
+            self._run(self.threads[0])
         else:
-            rollout.rollout(self.models, self.datas[0], initial, **kwargs)
-        np.copyto(self.state, self._state_out[:, -1])
-        np.copyto(self.sensordata, self._sensor_out[:, -1])
+            for future in [self._pool.submit(self._run, chunks) for chunks in self.threads]:
+                future.result()
         finite = np.isfinite(self.state).all(axis=1) & np.isfinite(self.sensordata).all(axis=1)
         # MuJoCo resets a diverging world to qpos0 and time 0 by itself: a clock that went back is a blow-up.
-        went_back = self.state[:, 0] < time_before + 0.5 * self.substeps * self._timesteps()
+        went_back = self.state[:, 0] < time_before + 0.5 * self.substeps * self.timestep
         too_fast = np.abs(np.nan_to_num(self.qvel, nan=np.inf)).max(axis=1) > self.max_qvel
         return ~finite | went_back | too_fast
 
-    def _timesteps(self) -> np.ndarray:
-        if not hasattr(self, "_dt"):
-            self._dt = np.array([m.opt.timestep for m in self.models])
-        return self._dt
-
     def set_state(self, env_ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray | None = None) -> None:
         """Put worlds at a configuration (time 0, zero velocity unless given) and refresh their sensors."""
+        scratch: dict[int, mujoco.MjData] = {}
         for row, env in enumerate(np.asarray(env_ids)):
             model = self.models[env]
-            data = self._scratch.setdefault(id(model), mujoco.MjData(model))
+            data = scratch.setdefault(id(model), mujoco.MjData(model))
             mujoco.mj_resetData(model, data)
             data.qpos[:] = qpos[row]
             if qvel is not None:
@@ -88,6 +127,6 @@ class BatchedPhysics:
             self.sensordata[env] = data.sensordata
 
     def close(self) -> None:
-        if self._runner is not None:
-            self._runner.close()
-            self._runner = None
+        if self._pool is not None:
+            self._pool.shutdown()
+            self._pool = None
