@@ -1,6 +1,6 @@
 """Per-side observations: the paper's o_t plus the previous action (and, by default, task targets).
 
-Layout, in order (sizes for the default config; `observation_layout` returns the exact list):
+Layout, in order (`observation_layout` returns the exact list for a config):
 
 | block | size | content |
 |---|---|---|
@@ -23,6 +23,9 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+# Sensor blocks read per side, in this order (see bidexhd.sim.scene_parts.add_sensors).
+SENSOR_BLOCKS = (("palm_pos", 3), ("palm_quat", 4), ("tip0_pos", 3), ("tip1_pos", 3), ("tip2_pos", 3),
+                 ("tip3_pos", 3), ("obj_pos", 3), ("obj_quat", 4), ("obj_linvel", 3), ("obj_angvel", 3))
 FIXED_BLOCKS = (("joint_pos", 22), ("joint_vel", 22), ("palm_pos", 3), ("palm_quat", 4), ("fingertips", 12),
                 ("obj_pos", 3), ("obj_quat", 4), ("obj_linvel", 3), ("obj_angvel", 3))
 TARGET_SIZE = 19
@@ -35,15 +38,17 @@ def observation_layout(max_objects: int, include_targets: bool) -> list[tuple[st
     return layout
 
 
-def side_observation(*, joint_pos_scaled: Tensor, joint_vel: Tensor, palm_pos: Tensor, palm_quat: Tensor,
-                     fingertips: Tensor, obj_pos: Tensor, obj_quat: Tensor, obj_linvel: Tensor, obj_angvel: Tensor,
-                     obj_id_onehot: Tensor, prev_action: Tensor, grasp_centre: Tensor | None = None,
-                     reference: Tensor | None = None, stage2: Tensor | None = None) -> Tensor:
-    """Concatenate one side's blocks into (N, size); targets are included when `grasp_centre` is given."""
-    n = palm_pos.shape[0]
-    blocks = [joint_pos_scaled, joint_vel, palm_pos, palm_quat, fingertips.reshape(n, 12), obj_pos, obj_quat,
-              obj_linvel, obj_angvel, obj_id_onehot, prev_action]
+def side_observation(q: dict[str, Tensor], obj_id_onehot: Tensor, prev_action: Tensor,
+                     grasp_centre: Tensor | None = None, reference: Tensor | None = None,
+                     stage2: Tensor | None = None) -> Tensor:
+    """Concatenate blocks into (rows, size) for any stack of rows; targets are added when `grasp_centre` is given.
+
+    `q` holds joint_pos_scaled, joint_vel, the sensor blocks and `fingertips` (rows, 4, 3).
+    """
+    n = q["palm_pos"].shape[0]
+    blocks = [q["joint_pos_scaled"], q["joint_vel"], q["palm_pos"], q["palm_quat"], q["fingertips"].reshape(n, 12),
+              q["obj_pos"], q["obj_quat"], q["obj_linvel"], q["obj_angvel"], obj_id_onehot, prev_action]
     if grasp_centre is not None:
-        blocks += [grasp_centre - palm_pos, (grasp_centre[:, None] - fingertips).reshape(n, 12), reference - obj_pos,
-                   stage2.to(palm_pos.dtype)[:, None]]
+        blocks += [grasp_centre - q["palm_pos"], (grasp_centre[:, None] - q["fingertips"]).reshape(n, 12),
+                   reference - q["obj_pos"], stage2.to(q["palm_pos"].dtype)[:, None]]
     return torch.cat(blocks, dim=1)

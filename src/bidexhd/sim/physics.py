@@ -74,8 +74,10 @@ class BatchedPhysics:
         self.sensordata = np.zeros((self.num_envs, first.nsensordata))
         self.timestep = np.array([m.opt.timestep for m in self.models])
         self.threads = make_chunks(self.models, substeps, max(1, nthread))
-        self._pool = ThreadPoolExecutor(len(self.threads)) if len(self.threads) > 1 else None
+        # the calling thread runs the first share itself; the pool runs the others
+        self._pool = ThreadPoolExecutor(len(self.threads) - 1) if len(self.threads) > 1 else None
         self._ctrl = np.zeros((self.num_envs, first.nu))
+        self._scratch: dict[int, mujoco.MjData] = {}  # per model, for resets
 
     @property
     def nthread(self) -> int:
@@ -101,11 +103,10 @@ class BatchedPhysics:
         """Advance every world; return a bool mask of worlds whose physics blew up (state left as is)."""
         time_before = self.state[:, 0].copy()
         self._ctrl[:] = ctrl
-        if self._pool is None:
-            self._run(self.threads[0])
-        else:
-            for future in [self._pool.submit(self._run, chunks) for chunks in self.threads]:
-                future.result()
+        futures = [self._pool.submit(self._run, chunks) for chunks in self.threads[1:]] if self._pool else []
+        self._run(self.threads[0])
+        for future in futures:
+            future.result()
         finite = np.isfinite(self.state).all(axis=1) & np.isfinite(self.sensordata).all(axis=1)
         # MuJoCo resets a diverging world to qpos0 and time 0 by itself: a clock that went back is a blow-up.
         went_back = self.state[:, 0] < time_before + 0.5 * self.substeps * self.timestep
@@ -114,10 +115,11 @@ class BatchedPhysics:
 
     def set_state(self, env_ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray | None = None) -> None:
         """Put worlds at a configuration (time 0, zero velocity unless given) and refresh their sensors."""
-        scratch: dict[int, mujoco.MjData] = {}
         for row, env in enumerate(np.asarray(env_ids)):
             model = self.models[env]
-            data = scratch.setdefault(id(model), mujoco.MjData(model))
+            if id(model) not in self._scratch:
+                self._scratch[id(model)] = mujoco.MjData(model)
+            data = self._scratch[id(model)]
             mujoco.mj_resetData(model, data)
             data.qpos[:] = qpos[row]
             if qvel is not None:

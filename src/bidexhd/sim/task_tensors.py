@@ -1,7 +1,8 @@
-"""Per-env task data as (num_envs, ...) tensors: env i runs task i mod M.
+"""Per-env task data as tensors: env i runs task i mod M.
 
-Everything the reward, the stage machine and the observations need from the task set is gathered once
-here, so the step loop only indexes tensors.
+Both sides are stacked along the first axis (rows 0..N-1 = left, N..2N-1 = right) so the reward and
+observation code runs once for both hands. Everything the step loop needs from the task set is
+gathered here once.
 """
 
 from __future__ import annotations
@@ -15,17 +16,8 @@ from torch import Tensor
 
 from bidexhd.tasks.taskset import Task
 
+SIDES = ("left", "right")
 SIDE_OBJECT = {"left": "object", "right": "tool"}
-
-
-@dataclass
-class SideTaskTensors:
-    grasp_centre_local: Tensor  # (N, 3) object frame
-    geometric_centre_local: Tensor  # (N, 3)
-    reference_pos: Tensor  # (N, 3) x̂_0: demo pose at the reference timestep
-    reference_quat: Tensor  # (N, 4)
-    track_pos: Tensor  # (N, Lmax, 3) tracked segment, padded with its last frame
-    identifier: Tensor  # (N,) long id of this side's object in the task set
 
 
 @dataclass
@@ -33,43 +25,38 @@ class TaskTensors:
     task_index: Tensor  # (N,) long
     track_length: Tensor  # (N,) long
     tracking_frequency: Tensor  # (N,) long, control steps per demo step
-    left: SideTaskTensors
-    right: SideTaskTensors
-
-    def side(self, name: str) -> SideTaskTensors:
-        return self.left if name == "left" else self.right
+    grasp_centre_local: Tensor  # (2N, 3) object frame
+    geometric_centre_local: Tensor  # (2N, 3)
+    reference_pos: Tensor  # (2N, 3) x̂_0: demo pose at the reference timestep
+    reference_quat: Tensor  # (2N, 4)
+    track_pos: Tensor  # (2N, Lmax, 3) tracked segment, padded with its last frame
+    identifier: Tensor  # (2N,) long id of the side's object in the task set
 
 
 def build_task_tensors(tasks: Sequence[Task], num_envs: int, frequencies: Sequence[int],
                        identifiers: dict[str, int], device: torch.device) -> TaskTensors:
     """`frequencies[m]` is task m's f; `identifiers[mesh_id]` the one-hot index of an object."""
     env_tasks = [tasks[i % len(tasks)] for i in range(num_envs)]
-    lmax = max(t.track_length for t in tasks)
+    lmax = max(t.track_length for t in env_tasks)
+    rows = [(t, SIDE_OBJECT[side]) for side in SIDES for t in env_tasks]
 
     def tensor(values, dtype=torch.float32) -> Tensor:
         return torch.as_tensor(np.asarray(values), dtype=dtype, device=device)
 
-    def side(name: str) -> SideTaskTensors:
-        role = SIDE_OBJECT[name]
-        padded = []
-        for t in env_tasks:
-            track = t.tracked(f"{role}_pos")
-            padded.append(np.concatenate([track, np.repeat(track[-1:], lmax - len(track), 0)]))
-        return SideTaskTensors(
-            grasp_centre_local=tensor([t.centres[f"{role}_grasp_centre"] for t in env_tasks]),
-            geometric_centre_local=tensor([t.centres[f"{role}_geometric_centre"] for t in env_tasks]),
-            reference_pos=tensor([t.trajectory[f"{role}_pos"][t.reference] for t in env_tasks]),
-            reference_quat=tensor([t.trajectory[f"{role}_quat"][t.reference] for t in env_tasks]),
-            track_pos=tensor(padded),
-            identifier=tensor([identifiers[getattr(t, f"{role}_mesh")] for t in env_tasks], torch.long),
-        )
+    def padded_track(task: Task, role: str) -> np.ndarray:
+        track = task.tracked(f"{role}_pos")
+        return np.concatenate([track, np.repeat(track[-1:], lmax - len(track), 0)])
 
     return TaskTensors(
         task_index=tensor([i % len(tasks) for i in range(num_envs)], torch.long),
         track_length=tensor([t.track_length for t in env_tasks], torch.long),
         tracking_frequency=tensor([frequencies[i % len(tasks)] for i in range(num_envs)], torch.long),
-        left=side("left"),
-        right=side("right"),
+        grasp_centre_local=tensor([t.centres[f"{r}_grasp_centre"] for t, r in rows]),
+        geometric_centre_local=tensor([t.centres[f"{r}_geometric_centre"] for t, r in rows]),
+        reference_pos=tensor([t.trajectory[f"{r}_pos"][t.reference] for t, r in rows]),
+        reference_quat=tensor([t.trajectory[f"{r}_quat"][t.reference] for t, r in rows]),
+        track_pos=tensor([padded_track(t, r) for t, r in rows]),
+        identifier=tensor([identifiers[getattr(t, f"{r}_mesh")] for t, r in rows], torch.long),
     )
 
 

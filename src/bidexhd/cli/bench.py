@@ -1,0 +1,38 @@
+"""`bidexhd bench env`: environment steps/s against raw mujoco.rollout, side by side."""
+
+from __future__ import annotations
+
+import argparse
+import os
+
+from bidexhd.cli.output import print_json, print_table
+from bidexhd.cli.tasks import DEFAULT_TASKSET
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    bench = subparsers.add_parser("bench", help="measure simulation throughput")
+    commands = bench.add_subparsers(dest="bench_command", required=True)
+    env = commands.add_parser("env", help="BimanualEnv steps/s versus raw mujoco.rollout")
+    env.add_argument("--taskset", default=DEFAULT_TASKSET, help="task-set file (`bidexhd tasks build`)")
+    env.add_argument("--num-envs", type=int, nargs="+", default=[16, 64, 256])
+    env.add_argument("--nthread", type=int, default=os.cpu_count() or 1)
+    env.add_argument("--steps", type=int, default=50, help="control steps per timed run")
+    env.add_argument("--repeats", type=int, default=3, help="timed runs per setting (median reported)")
+    env.add_argument("--backend", choices=("cpu",), default="cpu")
+    env.add_argument("--json", action="store_true", help="print JSON")
+    env.set_defaults(handler=bench_env_command)
+
+
+def bench_env_command(args: argparse.Namespace) -> int:
+    from bidexhd.sim.bench import bench_env
+    from bidexhd.tasks.taskset import TaskSet
+
+    taskset = TaskSet.load(args.taskset)
+    results = [bench_env(taskset, n, args.nthread, args.steps, args.repeats) for n in args.num_envs]
+    if args.json:
+        print_json({"backend": args.backend, "results": [r.to_dict() for r in results]})
+        return 0
+    print_table(["num_envs", "threads", "env steps/s", "raw steps/s", "ratio"],
+                [[r.num_envs, r.nthread, round(r.env_steps_per_s), round(r.raw_steps_per_s), r.ratio]
+                 for r in results])
+    return 0

@@ -1,0 +1,54 @@
+"""Environment throughput against raw `mujoco.rollout` on the same models, chunks and threads."""
+
+from __future__ import annotations
+
+import statistics
+import time
+from dataclasses import dataclass
+
+import torch
+
+from bidexhd.sim.env import BimanualEnv
+from bidexhd.sim.env_config import EnvConfig
+from bidexhd.tasks.taskset import TaskSet
+
+
+@dataclass
+class EnvBenchResult:
+    num_envs: int
+    nthread: int
+    env_steps_per_s: float
+    raw_steps_per_s: float
+
+    @property
+    def ratio(self) -> float:
+        return self.env_steps_per_s / self.raw_steps_per_s
+
+    def to_dict(self) -> dict:
+        return {"num_envs": self.num_envs, "nthread": self.nthread, "env_steps_per_s": self.env_steps_per_s,
+                "raw_steps_per_s": self.raw_steps_per_s, "ratio": self.ratio}
+
+
+def bench_env(taskset: TaskSet, num_envs: int, nthread: int, steps: int = 50, repeats: int = 3,
+              config: EnvConfig | None = None, seed: int = 0) -> EnvBenchResult:
+    """Median control steps/s (summed over envs) of env.step and of the bare physics, alternated per repeat
+    so that both see the same machine load."""
+    env = BimanualEnv(taskset, num_envs, nthread=nthread, config=config, tasks=taskset.select())
+    generator = torch.Generator().manual_seed(seed)
+    actions = [{s: torch.rand(num_envs, 22, generator=generator) * 2 - 1 for s in env.agents} for _ in range(steps)]
+    env.reset(seed=seed)
+    controls = [env.controls(action)[2] for action in actions]  # the raw run applies the same controls
+    env_rates, raw_rates = [], []
+    for _ in range(repeats):
+        env.reset(seed=seed)
+        start = time.perf_counter()
+        for action in actions:
+            env.step(action)
+        env_rates.append(num_envs * steps / (time.perf_counter() - start))
+        env.reset(seed=seed)
+        start = time.perf_counter()
+        for ctrl in controls:
+            env.physics.step(ctrl)
+        raw_rates.append(num_envs * steps / (time.perf_counter() - start))
+    env.close()
+    return EnvBenchResult(num_envs, env.physics.nthread, statistics.median(env_rates), statistics.median(raw_rates))
