@@ -97,7 +97,7 @@ class BimanualEnv:
         return self._observations(), {}
 
     def controls(self, actions: dict[str, Tensor]) -> tuple[Tensor, Tensor, np.ndarray]:
-        """(clipped actions (N, 44), joint targets (N, 44), MuJoCo ctrl (N, nu)) for per-agent actions; no side effects."""
+        """(clipped actions (N, 44), joint targets (N, 44), MuJoCo ctrl (N, nu)); no side effects."""
         action = torch.cat([actions[s].detach().to("cpu", torch.float32) for s in SIDES], dim=1).clamp(-1.0, 1.0)
         targets = self._joint_targets(action)
         ctrl = np.zeros((self.num_envs, self.scene.model.nu))
