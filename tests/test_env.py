@@ -146,6 +146,7 @@ def test_skrl_wrapper_exposes_spaces_and_steps(taskset):
     assert wrapped.state_space("left").shape == (2 * wrapped.env.observation_size,)
     obs, _ = wrapped.reset()
     obs, rewards, terminated, truncated, _ = wrapped.step({s: torch.zeros(2, 22) for s in wrapped.possible_agents})
-    assert wrapped.state().shape == (2, 2 * wrapped.env.observation_size)
+    state = wrapped.state()
+    assert state["left"].shape == (2, 2 * wrapped.env.observation_size) and torch.equal(state["left"], state["right"])
     assert rewards["left"].shape == (2, 1)
     wrapped.close()

@@ -54,8 +54,10 @@ class SkrlBimanualEnv(MultiAgentEnvWrapper):
     def step(self, actions: dict[str, torch.Tensor]):
         return self.env.step(actions)
 
-    def state(self) -> torch.Tensor:
-        return self.env.state()
+    def state(self) -> dict[str, torch.Tensor]:
+        """skrl's multi-agent algorithms index the state by agent: every agent sees the same global state."""
+        state = self.env.state()
+        return {agent: state for agent in self.possible_agents}
 
     def render(self, *args, **kwargs) -> None:
         return None

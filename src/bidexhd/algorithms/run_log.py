@@ -1,0 +1,91 @@
+"""What a training run records: moving averages of r1/r2 over finished episodes, metrics.csv and TensorBoard."""
+
+from __future__ import annotations
+
+import csv
+import math
+from collections import deque
+from collections.abc import Sequence
+from pathlib import Path
+
+import torch
+from torch.utils.tensorboard import SummaryWriter
+
+
+def metric_keys(thresholds: Sequence[float]) -> list[str]:
+    return [f"{name}@{eps:g}" for eps in thresholds for name in ("r1", "r2")]
+
+
+class EpisodeStats:
+    """r1/r2 of the last `window` finished episodes per key (all tasks of the batch pooled)."""
+
+    def __init__(self, keys: Sequence[str], window: int = 200):
+        self.keys, self.window = list(keys), window
+        self.values = {k: deque(maxlen=window) for k in self.keys}
+        self.episodes = 0
+
+    def add(self, episode: dict[str, torch.Tensor] | None) -> None:
+        if not episode:
+            return
+        for key in self.keys:
+            self.values[key].extend(episode[key].tolist())
+        self.episodes += len(episode[self.keys[0]])
+
+    def means(self) -> dict[str, float]:
+        """NaN until an episode has finished: 'no data yet', not 'zero success'."""
+        return {k: (sum(v) / len(v) if v else math.nan) for k, v in self.values.items()}
+
+    def state_dict(self) -> dict:
+        return {"values": {k: list(v) for k, v in self.values.items()}, "episodes": self.episodes}
+
+    def load_state_dict(self, state: dict) -> None:
+        for key, values in state["values"].items():
+            self.values[key] = deque(values, maxlen=self.window)
+        self.episodes = state["episodes"]
+
+
+class RunLog:
+    """metrics.csv (one row per iteration, appended across resumes) and our TensorBoard scalars.
+
+    `start` is the iteration training resumes from: rows after it (written after the last checkpoint of a
+    run that crashed) are dropped, so every iteration appears once."""
+
+    def __init__(self, run_dir: Path, keys: Sequence[str], start: int = 0):
+        self.columns = ["iteration", "env_steps", "wall_s", "episodes", *keys, "mean_reward", "env_fps", "fps",
+                        "blowups"]
+        path = run_dir / "metrics.csv"
+        if path.exists() and path.stat().st_size:
+            with path.open(newline="") as f:
+                kept = [row for row in csv.DictReader(f) if int(row["iteration"]) <= start]
+            with path.open("w", newline="") as f:
+                writer = csv.DictWriter(f, self.columns)
+                writer.writeheader()
+                writer.writerows(kept)
+        fresh = not path.exists() or path.stat().st_size == 0
+        self._file = path.open("a", newline="")
+        self._csv = csv.DictWriter(self._file, self.columns)
+        if fresh:
+            self._csv.writeheader()
+        self.writer = SummaryWriter(str(run_dir / "tensorboard"))
+
+    def row(self, values: dict[str, float], terms: dict[str, dict[str, float]]) -> None:
+        self._csv.writerow({k: _fmt(values[k]) for k in self.columns})
+        self._file.flush()
+        step = int(values["env_steps"])
+        for key in self.columns[3:]:
+            if not math.isnan(values[key]):
+                group = "metrics" if "@" in key or key == "episodes" else "train"
+                self.writer.add_scalar(f"{group}/{key}", values[key], step)
+        for term, sides in terms.items():
+            for side, value in sides.items():
+                self.writer.add_scalar(f"reward_terms/{term}/{side}", value, step)
+
+    def close(self) -> None:
+        self._file.close()
+        self.writer.close()
+
+
+def _fmt(value: float) -> str:
+    if isinstance(value, int):
+        return str(value)
+    return "" if math.isnan(value) else f"{value:.6g}"

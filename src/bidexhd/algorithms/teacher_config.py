@@ -1,0 +1,143 @@
+"""Typed configuration of one teacher run (paper §5.2, appendix B.5; public code `LeapHandGraspMultiPPO.yaml`)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass, field
+from typing import Any, Literal
+
+from bidexhd.sim.env_config import EnvConfig
+
+ALGOS = ("ippo", "ppo", "mappo")
+ABLATIONS = {"none": {}, "no-stage1": {"use_stage1": False}, "no-gc": {"use_grasp_centre": False},
+             "no-bonus": {"use_bonus": False}}
+NET_PRESETS = {"paper": (1024, 1024, 512, 512), "cpu": (256, 256, 128), "tiny": (32, 32)}
+
+
+@dataclass(kw_only=True)
+class TeacherConfig:
+    algo: Literal["ippo", "ppo", "mappo"] = "ippo"
+    """ippo: one PPO learner per hand with its own critic (paper); ppo: one centralised learner over both
+    hands' observations and the summed reward (BiDexHD-PPO baseline); mappo: per-hand actors with critics
+    on the shared state (both observations side by side)."""
+    taskset: str = "tasks/grab_default.npz"
+    """Task-set file (`bidexhd tasks build`)."""
+    group: tuple[str, str, str] = ("pour", "vessel", "vessel")
+    """Sub-task group (verb, tool, object); the teacher trains on the group's Train tasks, env i → task i mod M."""
+    num_envs: int = 64
+    """Parallel worlds. Paper: 15000 on an A100; 64 keeps a 2-core CPU busy without starving the learner."""
+    nthread: int | None = None
+    """MuJoCo rollout threads (None: all cores)."""
+    iterations: int = 1000
+    """PPO iterations; each collects `rollouts` steps of every env and then updates."""
+    hidden_sizes: tuple[int, ...] = NET_PRESETS["paper"]
+    """Actor and critic MLP widths (paper: 1024, 1024, 512, 512). `--net cpu` gives (256, 256, 128): on 2 CPU
+    cores the paper net's update costs several times the env stepping of 64 envs."""
+    activation: Literal["elu", "relu", "tanh"] = "elu"
+    """Hidden-layer activation (paper: ELU)."""
+    init_std: float = 0.64
+    """Initial action std. The public code sets 0.8 but passes the variance as the Cholesky factor, so it explores
+    with 0.8² = 0.64; we keep the exploration it was tuned with."""
+    normalize_observations: bool = True
+    """Standardise observations (and MAPPO's state) with skrl's RunningStandardScaler (public code: running
+    mean/std on the observations)."""
+    learning_rate: float = 3e-4
+    """Adam step size at the start (paper and public code)."""
+    kl_adaptive: bool = True
+    """Adapt the step size to keep the KL per epoch near `desired_kl` (public code's adaptive schedule)."""
+    desired_kl: float = 0.016
+    """Target KL of the adaptive schedule: lr ÷1.5 above 2× it, ×1.5 below ½ of it."""
+    min_lr: float = 1e-5
+    """Lower bound of the adaptive step size (public code)."""
+    max_lr: float = 1e-2
+    """Upper bound of the adaptive step size (public code)."""
+    discount: float = 0.96
+    """γ (paper)."""
+    gae_lambda: float = 0.95
+    """GAE λ (paper)."""
+    ratio_clip: float = 0.2
+    """PPO ratio clip ε (paper)."""
+    value_clip: float = 0.0
+    """Clip of value updates; 0 disables it (public code: no value clipping)."""
+    rollouts: int = 8
+    """Control steps per env per iteration (paper: 8)."""
+    learning_epochs: int = 5
+    """Passes over each iteration's data (paper: 5)."""
+    mini_batches: int = 4
+    """Mini-batches per epoch (public code: 4)."""
+    entropy_loss_scale: float = 1e-4
+    """Entropy bonus weight (public code)."""
+    value_loss_scale: float = 2.0
+    """Weight of the value loss (public code)."""
+    grad_norm_clip: float = 1.0
+    """Global gradient-norm clip (public code: 1)."""
+    time_limit_bootstrap: bool = False
+    """Bootstrap values at time-outs (public code: no)."""
+    checkpoint_interval: int = 500
+    """Write a checkpoint every this many iterations (public code's save_interval); 0: only at the end."""
+    seed: int = 0
+    """Seed of torch, numpy, Python and the env's reset noise."""
+    ablation: Literal["none", "no-stage1", "no-gc", "no-bonus"] = "none"
+    """Paper Table 4 ablations, mapped onto EnvConfig.reward (use_stage1 / use_grasp_centre / use_bonus)."""
+    env_overrides: dict[str, Any] = field(default_factory=dict)
+    """EnvConfig fields to change, dotted for nested ones: {"episode_length": 200, "reward.gate": "or"}."""
+    device: str = "cpu"
+    """Torch device of the learner."""
+    torch_threads: int | None = 1
+    """Torch CPU threads (None: torch's default). 1 because MuJoCo's rollout threads and torch's OpenMP threads
+    otherwise fight over the cores: on 2 cores an IPPO update of the cpu net took 237 ms with 1 thread and
+    1630 ms with 2, and acting 19 ms against 100 ms."""
+
+    def __post_init__(self) -> None:
+        if self.algo not in ALGOS:
+            raise ValueError(f"algo '{self.algo}' is not one of {', '.join(ALGOS)}")
+        if self.ablation not in ABLATIONS:
+            raise ValueError(f"ablation '{self.ablation}' is not one of {', '.join(ABLATIONS)}")
+        self.group, self.hidden_sizes = tuple(self.group), tuple(int(h) for h in self.hidden_sizes)
+
+    @property
+    def group_name(self) -> str:
+        return "_".join(self.group)
+
+    def env_config(self) -> EnvConfig:
+        """The EnvConfig this run trains in: ablation switches first, then explicit overrides."""
+        config = EnvConfig(seed=self.seed)
+        for name, value in ABLATIONS[self.ablation].items():
+            setattr(config.reward, name, value)
+        for key, value in self.env_overrides.items():
+            *parents, name = key.split(".")
+            target = config
+            for parent in parents:
+                target = getattr(target, parent)
+            if not hasattr(target, name):
+                raise ValueError(f"env override '{key}': EnvConfig has no such field")
+            setattr(target, name, type(getattr(target, name))(value) if _is_scalar(getattr(target, name)) else value)
+        return config
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> TeacherConfig:
+        names = {f.name for f in dataclasses.fields(cls)}
+        return cls(**{k: v for k, v in data.items() if k in names})
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2)
+
+
+def _is_scalar(value: Any) -> bool:
+    # bool first: bool("False") is True, so booleans are parsed by parse_override instead of coerced here
+    return isinstance(value, int | float | str) and not isinstance(value, bool)
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """'reward.gate=or' -> ('reward.gate', 'or'); values are JSON where they parse ('true', '200', '0.1')."""
+    key, sep, raw = text.partition("=")
+    if not sep or not key:
+        raise ValueError(f"env override '{text}' is not KEY=VALUE")
+    try:
+        return key.strip(), json.loads(raw)
+    except json.JSONDecodeError:
+        return key.strip(), raw

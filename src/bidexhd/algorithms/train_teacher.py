@@ -1,0 +1,184 @@
+"""Train one BiDexHD teacher: one sub-task group, its Train tasks in parallel (env i → task i mod M).
+
+Read it top to bottom: set-up (seeds, env, skrl agent, run directory, resume), then the loop: every
+iteration collects `rollouts` control steps of every env through the agent's act / record_transition /
+post_interaction hooks (skrl updates inside post_interaction after the last step), then logs and
+checkpoints. We drive the hooks ourselves rather than skrl's trainer to own the progress bar, the r1/r2
+bookkeeping, the run directory, resumable checkpoints and Ctrl-C handling.
+
+Resuming restores weights, optimisers, normalisers, schedulers, the iteration and env-step counters, the
+r1/r2 windows and the RNGs; the envs themselves start fresh episodes (seeded by seed + iteration), so a
+resumed run matches an uninterrupted one in everything but the episodes that were in flight.
+"""
+
+from __future__ import annotations
+
+import json
+import random
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import skrl
+import torch
+from tqdm import tqdm
+
+from bidexhd.algorithms.agents import build_teacher
+from bidexhd.algorithms.checkpoint import (
+    checkpoint_path,
+    latest_checkpoint,
+    load_checkpoint,
+    restore_modules,
+    save_checkpoint,
+    set_rng_state,
+)
+from bidexhd.algorithms.env_adapters import finite
+from bidexhd.algorithms.interrupts import StopRequest
+from bidexhd.algorithms.run_log import EpisodeStats, RunLog, metric_keys
+from bidexhd.algorithms.teacher_config import TeacherConfig
+from bidexhd.sim.env import BimanualEnv
+from bidexhd.tasks.taskset import TaskSet
+
+# fields a resumed run may change: it can be extended and checkpoint more or less often
+RESUMABLE_CHANGES = ("iterations", "checkpoint_interval")
+
+
+@dataclass
+class TrainResult:
+    run_dir: Path
+    checkpoint: Path
+    iteration: int
+    env_steps: int
+    interrupted: bool
+    metrics: dict[str, float]
+
+
+def resume_config(run_dir: str | Path, **changes) -> TeacherConfig | None:
+    """The config of the run's latest checkpoint with `changes` (RESUMABLE_CHANGES, None = keep); None if none."""
+    latest = latest_checkpoint(run_dir)
+    if latest is None:
+        return None
+    config = TeacherConfig.from_dict(load_checkpoint(latest)["config"])
+    return replace(config, **{k: v for k, v in changes.items() if v is not None and k in RESUMABLE_CHANGES})
+
+
+def train_teacher(config: TeacherConfig, run_dir: str | Path, *, resume: bool = False,
+                  show_progress: bool = True) -> TrainResult:
+    run_dir = Path(run_dir)
+    latest = latest_checkpoint(run_dir)
+    if latest is not None and not resume:
+        raise ValueError(f"{run_dir} already holds checkpoints: pass --resume, or choose another --out")
+    checkpoint = load_checkpoint(latest) if resume and latest is not None else None
+    if checkpoint is not None:
+        _check_same_run(config, TeacherConfig.from_dict(checkpoint["config"]))
+
+    # ---- set-up: seeds, env of the group's Train tasks, agent ------------------------------------------
+    _seed_everything(config.seed, config.torch_threads)
+    taskset = TaskSet.load(config.taskset)
+    tasks = taskset.select(config.group, "train")
+    if not tasks:
+        raise ValueError(f"group {config.group} has no Train tasks in {config.taskset}")
+    env_config = config.env_config()
+    env = BimanualEnv(taskset, config.num_envs, nthread=config.nthread, config=env_config, tasks=tasks,
+                      device=config.device)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    teacher = build_teacher(config, env, log_dir=run_dir, write_interval=config.rollouts)
+    teacher.agent.enable_training_mode(True)  # skrl agents store transitions and update only in training mode
+    stats = EpisodeStats(metric_keys(env_config.thresholds), window=max(200, config.num_envs))
+    start, env_steps, wall_before = 0, 0, 0.0
+    if checkpoint is not None:
+        restore_modules(teacher.modules, checkpoint["modules"])
+        stats.load_state_dict(checkpoint["stats"])
+        start, env_steps, wall_before = checkpoint["iteration"], checkpoint["env_steps"], checkpoint["wall_s"]
+        set_rng_state(checkpoint["rng"])  # last: building the agent above drew from the RNGs
+    (run_dir / "config.json").write_text(json.dumps(
+        {"teacher": config.to_dict(), "env": asdict(env_config), "tasks": [t.task_id for t in tasks],
+         "versions": {"skrl": skrl.__version__, "torch": torch.__version__}}, indent=2, default=list))
+    log = RunLog(run_dir, stats.keys, start=start)
+
+    def save(iteration: int) -> Path:
+        return save_checkpoint(checkpoint_path(run_dir, iteration), teacher.modules, config=config.to_dict(),
+                               iteration=iteration, env_steps=env_steps, wall_s=wall_before + time.perf_counter() - t0,
+                               stats=stats.state_dict())
+
+    # ---- the loop ----------------------------------------------------------------------------------------
+    agent, timesteps = teacher.agent, config.iterations * config.rollouts
+    obs, _ = teacher.env.reset(seed=config.seed + start)
+    states = teacher.env.state()
+    t0, completed, saved, interrupted = time.perf_counter(), start, None, False
+    bar = tqdm(total=config.iterations, initial=start, disable=not show_progress, unit="it", dynamic_ncols=True)
+    with StopRequest() as stop:  # Ctrl-C / SIGTERM: finish this iteration, save, return
+        try:
+            for iteration in range(start, config.iterations):
+                began, env_time, blowups, reward_sum, terms = time.perf_counter(), 0.0, 0, 0.0, {}
+                for step in range(config.rollouts):
+                    timestep = iteration * config.rollouts + step
+                    agent.pre_interaction(timestep=timestep, timesteps=timesteps)
+                    with torch.no_grad():
+                        actions, _ = agent.act(obs, states, timestep=timestep, timesteps=timesteps)
+                        stepped = time.perf_counter()
+                        next_obs, rewards, terminated, truncated, info = teacher.env.step(actions)
+                        next_states = teacher.env.state()
+                        env_time += time.perf_counter() - stepped
+                        agent.record_transition(observations=obs, states=states, actions=actions, rewards=rewards,
+                                                next_observations=next_obs, next_states=next_states,
+                                                terminated=terminated, truncated=truncated, infos=info,
+                                                timestep=timestep, timesteps=timesteps)
+                    agent.post_interaction(timestep=timestep, timesteps=timesteps)  # the update, after the last step
+                    obs, states = next_obs, next_states
+                    stats.add(info.get("episode"))
+                    blowups += info["blowups"]
+                    reward_sum += float(sum(finite(v).mean() for v in info["reward_terms"]["r_total"].values()))
+                    _accumulate(terms, info["reward_terms"])
+                completed, env_steps = iteration + 1, env_steps + config.num_envs * config.rollouts
+                elapsed, means = time.perf_counter() - began, stats.means()
+                row = {"iteration": completed, "env_steps": env_steps, "wall_s": wall_before + time.perf_counter() - t0,
+                       "episodes": stats.episodes, **means, "mean_reward": reward_sum / config.rollouts,
+                       "blowups": blowups, "env_fps": config.num_envs * config.rollouts / max(env_time, 1e-9),
+                       "fps": config.num_envs * config.rollouts / max(elapsed, 1e-9)}
+                log.row(row, {t: {s: v / config.rollouts for s, v in sides.items()} for t, sides in terms.items()})
+                bar.update(1)
+                bar.set_postfix(fps=f"{row['fps']:.0f}", env_fps=f"{row['env_fps']:.0f}", r1=f"{means['r1@0.1']:.3f}",
+                                r2=f"{means['r2@0.1']:.3f}", eps=stats.episodes, refresh=False)
+                if config.checkpoint_interval > 0 and completed % config.checkpoint_interval == 0:
+                    saved = save(completed)
+                if stop.requested:
+                    interrupted = True
+                    break
+        except KeyboardInterrupt:
+            # a second signal, or an interrupt from inside a step: the agent holds the last update's weights, unless
+            # it came during that update
+            interrupted = True
+        finally:
+            bar.close()
+            log.close()
+            env.close()
+    if interrupted:
+        print(f"stopped: checkpoint at iteration {completed}")
+    if saved is None or saved != checkpoint_path(run_dir, completed):
+        saved = save(completed)
+    return TrainResult(run_dir, saved, completed, env_steps, interrupted, stats.means())
+
+
+def _accumulate(total: dict[str, dict[str, float]], terms: dict[str, dict[str, torch.Tensor]]) -> None:
+    for term, sides in terms.items():
+        for side, value in sides.items():
+            total.setdefault(term, {}).setdefault(side, 0.0)
+            total[term][side] += float(finite(value).mean())
+
+
+def _seed_everything(seed: int, torch_threads: int | None) -> None:
+    if torch_threads:
+        torch.set_num_threads(torch_threads)
+    random.seed(seed)
+    np.random.seed(seed)
+    torch.manual_seed(seed)
+
+
+def _check_same_run(config: TeacherConfig, saved: TeacherConfig) -> None:
+    ours, theirs = config.to_dict(), saved.to_dict()
+    different = [k for k in ours if k not in RESUMABLE_CHANGES and ours[k] != theirs.get(k)]
+    if different:
+        raise ValueError(f"--resume with a different configuration ({', '.join(different)}); the run's "
+                         "checkpoint config is used by `bidexhd train teacher --resume`")

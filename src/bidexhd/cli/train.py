@@ -1,0 +1,101 @@
+"""`bidexhd train teacher`: train one sub-task group's teacher (IPPO, centralised PPO or MAPPO)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from bidexhd.cli.output import parse_group, print_json
+from bidexhd.cli.tasks import DEFAULT_TASKSET
+
+
+def parse_net(text: str) -> tuple[int, ...]:
+    """'paper' | 'cpu' | 'tiny' or comma-separated widths such as '256,128'."""
+    from bidexhd.algorithms.teacher_config import NET_PRESETS
+
+    if text in NET_PRESETS:
+        return NET_PRESETS[text]
+    try:
+        sizes = tuple(int(s) for s in text.split(","))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"--net '{text}': a preset ({', '.join(NET_PRESETS)}) or widths "
+                                         "like 256,128") from None
+    if not sizes or min(sizes) < 1:
+        raise argparse.ArgumentTypeError(f"--net '{text}': widths must be positive")
+    return sizes
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    train = subparsers.add_parser("train", help="train policies")
+    commands = train.add_subparsers(dest="train_command", required=True)
+    teacher = commands.add_parser(
+        "teacher", help="train one sub-task group's teacher on its Train tasks",
+        description="Train a BiDexHD teacher. Writes RUN_DIR/config.json, metrics.csv, tensorboard/, skrl/ and "
+                    "checkpoints/iter_*.pt; Ctrl-C saves a checkpoint; --resume continues from the latest one.")
+    teacher.add_argument("--taskset", default=DEFAULT_TASKSET, help="task-set file (`bidexhd tasks build`)")
+    teacher.add_argument("--group", type=parse_group, default=("pour", "vessel", "vessel"),
+                         help='sub-task group, e.g. "(pour, vessel, vessel)"')
+    teacher.add_argument("--algo", choices=("ippo", "ppo", "mappo"), default="ippo",
+                         help="ippo: per-hand learners (paper); ppo: one centralised learner; mappo: shared critic")
+    teacher.add_argument("--num-envs", type=int, default=64, help="parallel worlds (paper: 15000)")
+    teacher.add_argument("--iterations", type=int, default=None,
+                         help="PPO iterations of `rollouts` (8) steps each (default 1000; on --resume: keep)")
+    teacher.add_argument("--ablation", choices=("none", "no-stage1", "no-gc", "no-bonus"), default="none")
+    teacher.add_argument("--checkpoint-interval", type=int, default=None,
+                         help="iterations between checkpoints (default 500; 0: only at the end)")
+    teacher.add_argument("--net", type=parse_net, default="paper",
+                         help="MLP widths: paper (1024,1024,512,512), cpu (256,256,128), tiny (32,32) or 'a,b,...'")
+    teacher.add_argument("--nthread", type=int, default=None, help="MuJoCo threads (default: all cores)")
+    teacher.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
+                         help="EnvConfig override, e.g. episode_length=200 or reward.gate=or; repeatable")
+    teacher.add_argument("--out", default=None,
+                         help="run directory (default runs/teacher/<group>-<algo>-<ablation>-s<seed>)")
+    teacher.add_argument("--resume", action="store_true", help="continue from the run directory's latest checkpoint")
+    teacher.add_argument("--seed", type=int, default=0)
+    teacher.add_argument("--device", default="cpu", help="torch device of the learner")
+    teacher.add_argument("--torch-threads", type=int, default=1,
+                         help="torch CPU threads (default 1: more fight MuJoCo's threads for cores; 0: torch's own)")
+    teacher.add_argument("--no-progress", action="store_true", help="no progress bar")
+    teacher.add_argument("--json", action="store_true", help="print the result as JSON")
+    teacher.set_defaults(handler=teacher_command)
+
+
+def config_from_args(args: argparse.Namespace):
+    from bidexhd.algorithms.teacher_config import TeacherConfig, parse_override
+
+    net = parse_net(args.net) if isinstance(args.net, str) else args.net
+    defaults = TeacherConfig()
+    return TeacherConfig(
+        algo=args.algo, taskset=args.taskset, group=args.group, num_envs=args.num_envs, nthread=args.nthread,
+        iterations=args.iterations if args.iterations is not None else defaults.iterations,
+        checkpoint_interval=(args.checkpoint_interval if args.checkpoint_interval is not None
+                             else defaults.checkpoint_interval),
+        hidden_sizes=net, ablation=args.ablation, seed=args.seed, device=args.device,
+        torch_threads=args.torch_threads or None,
+        env_overrides=dict(parse_override(text) for text in args.env))
+
+
+def teacher_command(args: argparse.Namespace) -> int:
+    from bidexhd.algorithms.train_teacher import resume_config, train_teacher
+
+    config = config_from_args(args)
+    out = Path(args.out or f"runs/teacher/{config.group_name}-{config.algo}-{config.ablation}-s{config.seed}")
+    if args.resume:
+        saved = resume_config(out, iterations=args.iterations, checkpoint_interval=args.checkpoint_interval)
+        if saved is None:
+            print(f"--resume: no checkpoint in {out} yet; starting a new run")
+        else:
+            config = saved
+            print(f"resuming {out} ({config.algo}, group {config.group}); options other than --iterations and "
+                  "--checkpoint-interval come from the checkpoint")
+    result = train_teacher(config, out, resume=args.resume, show_progress=not args.no_progress)
+    summary = {"run_dir": str(result.run_dir), "checkpoint": str(result.checkpoint), "iteration": result.iteration,
+               "env_steps": result.env_steps, "interrupted": result.interrupted, "metrics": result.metrics}
+    if args.json:
+        print_json(summary)
+    else:
+        state = "interrupted" if result.interrupted else "finished"
+        print(f"{state} at iteration {result.iteration} ({result.env_steps} env steps); "
+              f"checkpoint {result.checkpoint}")
+        print("  " + "  ".join(f"{k}={v:.3f}" for k, v in result.metrics.items()))
+    return 130 if result.interrupted else 0

@@ -1,0 +1,198 @@
+"""Teacher training on a tiny task set: every algorithm runs, checkpoints resume exactly, stops are clean."""
+
+from __future__ import annotations
+
+import csv
+import functools
+import json
+import os
+import signal
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+import pytest
+import torch
+
+from bidexhd.algorithms.checkpoint import latest_checkpoint
+from bidexhd.algorithms.teacher_config import TeacherConfig, parse_override
+from bidexhd.algorithms.train_teacher import resume_config, train_teacher
+from bidexhd.assets.registry import AssetRegistry
+from bidexhd.cli.main import build_parser, main
+from bidexhd.datasets.benchmark import build_demonstrations, load_benchmark
+from bidexhd.sim.env import BimanualEnv
+from bidexhd.tasks.builder import build_taskset
+from bidexhd.tasks.config import TaskBuildConfig
+
+GROUP = ("pour", "vessel", "vessel")
+
+
+@functools.cache
+def tiny_taskset_file() -> Path:
+    """Four pour pairs: two Train tasks, the others Test (comb or new, as their tools and objects fall)."""
+    definition = load_benchmark()
+    groups = tuple(replace(g, pairs=g.pairs[:4]) for g in definition.groups if g.key == GROUP)
+    registry = AssetRegistry()
+    demos, failures = build_demonstrations(replace(definition, groups=groups), registry, show_progress=False)
+    assert not failures
+    config = TaskBuildConfig(groups=[GROUP], min_group_size_for_test=4, train_fraction=0.5)
+    taskset = build_taskset(demos, definition.name, registry, config, show_progress=False)
+    return taskset.save(Path(tempfile.mkdtemp(prefix="bidexhd-tiny-")) / "tasks.npz")
+
+
+def tiny_config(**changes) -> TeacherConfig:
+    base = dict(taskset=str(tiny_taskset_file()), group=GROUP, num_envs=2, nthread=1, iterations=2,
+                checkpoint_interval=1, hidden_sizes=(16, 16), mini_batches=2, learning_epochs=2,
+                env_overrides={"episode_length": 12})
+    return TeacherConfig(**{**base, **changes})
+
+
+def read_rows(run_dir: Path) -> list[dict]:
+    with (run_dir / "metrics.csv").open() as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.parametrize("algo", ["ippo", "ppo", "mappo"])
+def test_each_algorithm_writes_checkpoints_metrics_and_config(algo, tmp_path):
+    result = train_teacher(tiny_config(algo=algo), tmp_path, show_progress=False)
+    assert not result.interrupted and result.iteration == 2 and result.env_steps == 2 * 2 * 8
+    assert sorted(p.name for p in (tmp_path / "checkpoints").glob("*.pt")) == ["iter_0000001.pt", "iter_0000002.pt"]
+    payload = torch.load(result.checkpoint, weights_only=True)
+    agents = ["both"] if algo == "ppo" else ["left", "right"]
+    assert sorted(payload["modules"]) == agents
+    for uid in agents:
+        assert {"policy", "value", "optimizer", "observation_preprocessor", "scheduler"} <= set(payload["modules"][uid])
+    if algo == "mappo":  # the critic reads the shared state (both observations)
+        assert "state_preprocessor" in payload["modules"]["left"]
+    first = torch.load(tmp_path / "checkpoints" / "iter_0000001.pt", weights_only=True)["modules"][agents[0]]
+    last = payload["modules"][agents[0]]
+    assert not torch.equal(first["policy"]["mean.weight"], last["policy"]["mean.weight"])  # it learns
+    assert last["optimizer"]["state"] and last["observation_preprocessor"]["current_count"] > 1
+    rows = read_rows(tmp_path)
+    assert [r["iteration"] for r in rows] == ["1", "2"] and rows[-1]["env_steps"] == "32"
+    assert {"r1@0.05", "r2@0.075", "r2@0.1", "mean_reward", "env_fps", "blowups"} <= set(rows[0])
+    resolved = json.loads((tmp_path / "config.json").read_text())
+    assert resolved["teacher"]["algo"] == algo and resolved["env"]["episode_length"] == 12
+    assert list((tmp_path / "tensorboard").iterdir()) and list((tmp_path / "skrl").iterdir())
+
+
+def test_resume_restores_the_saved_state_and_continues(tmp_path):
+    config = tiny_config(iterations=2)
+    train_teacher(config, tmp_path, show_progress=False)
+    saved = torch.load(latest_checkpoint(tmp_path), weights_only=True)
+    # resuming with nothing left to do loads the checkpoint and writes it straight back: the state round-trips
+    again = train_teacher(resume_config(tmp_path), tmp_path, resume=True, show_progress=False)
+    reloaded = torch.load(again.checkpoint, weights_only=True)
+    for key in ("iteration", "env_steps", "stats", "config"):
+        assert reloaded[key] == saved[key]
+    assert torch.equal(reloaded["rng"]["torch"], saved["rng"]["torch"])
+    assert reloaded["rng"]["python"] == saved["rng"]["python"]
+    assert torch.equal(reloaded["rng"]["numpy"]["keys"], saved["rng"]["numpy"]["keys"])
+    for uid, modules in saved["modules"].items():
+        for name in ("policy", "value", "observation_preprocessor"):
+            for k, v in modules[name].items():
+                assert torch.equal(reloaded["modules"][uid][name][k], v), (uid, name, k)
+        for index, moments in modules["optimizer"]["state"].items():
+            for k, v in moments.items():
+                assert torch.equal(reloaded["modules"][uid]["optimizer"]["state"][index][k], v)
+        assert reloaded["modules"][uid]["scheduler"] == modules["scheduler"]
+    # and it continues: one more iteration, appended to the same metrics.csv (rows past the checkpoint, as a
+    # crash after the last checkpoint leaves them, are dropped)
+    with (tmp_path / "metrics.csv").open("a") as f:
+        f.write("3,48,1.0,0,,,,,,,0,1,1,0\n")
+    more = train_teacher(resume_config(tmp_path, iterations=3), tmp_path, resume=True, show_progress=False)
+    assert more.iteration == 3 and more.env_steps == 3 * 2 * 8
+    assert [r["iteration"] for r in read_rows(tmp_path)] == ["1", "2", "3"]
+
+
+def test_resume_refuses_another_configuration_and_fresh_runs_refuse_old_directories(tmp_path):
+    train_teacher(tiny_config(iterations=1), tmp_path, show_progress=False)
+    with pytest.raises(ValueError, match="already holds checkpoints"):
+        train_teacher(tiny_config(iterations=1), tmp_path, show_progress=False)
+    with pytest.raises(ValueError, match="algo"):
+        train_teacher(tiny_config(algo="ppo", iterations=2), tmp_path, resume=True, show_progress=False)
+
+
+def test_ctrl_c_saves_a_checkpoint_of_the_last_finished_iteration(tmp_path, monkeypatch):
+    step, calls = BimanualEnv.step, []
+
+    def interrupted_step(self, actions):
+        calls.append(1)
+        if len(calls) == 12:  # in the middle of iteration 2
+            raise KeyboardInterrupt
+        return step(self, actions)
+
+    monkeypatch.setattr(BimanualEnv, "step", interrupted_step)
+    result = train_teacher(tiny_config(iterations=5, checkpoint_interval=0), tmp_path, show_progress=False)
+    assert result.interrupted and result.iteration == 1
+    assert latest_checkpoint(tmp_path).name == "iter_0000001.pt"
+    assert torch.load(result.checkpoint, weights_only=True)["iteration"] == 1
+
+
+def test_sigint_finishes_the_iteration_then_saves(tmp_path, monkeypatch):
+    step, calls = BimanualEnv.step, []
+
+    def signalled_step(self, actions):
+        calls.append(1)
+        if len(calls) == 10:  # iteration 2 of 5
+            os.kill(os.getpid(), signal.SIGINT)
+        return step(self, actions)
+
+    monkeypatch.setattr(BimanualEnv, "step", signalled_step)
+    result = train_teacher(tiny_config(iterations=5, checkpoint_interval=0), tmp_path, show_progress=False)
+    assert result.interrupted and result.iteration == 2 and len(calls) == 16
+    assert latest_checkpoint(tmp_path).name == "iter_0000002.pt"
+    assert [r["iteration"] for r in read_rows(tmp_path)] == ["1", "2"]
+
+
+def test_a_physics_blow_up_is_counted_and_the_run_goes_on(tmp_path, monkeypatch):
+    step, calls = BimanualEnv.step, []
+
+    def blowing_step(self, actions):
+        calls.append(1)
+        if len(calls) == 3:
+            self.physics.state[0, self.physics.qvel_slice] = float("nan")
+        return step(self, actions)
+
+    monkeypatch.setattr(BimanualEnv, "step", blowing_step)
+    result = train_teacher(tiny_config(), tmp_path, show_progress=False)
+    assert result.iteration == 2 and sum(int(r["blowups"]) for r in read_rows(tmp_path)) == 1
+    weights = torch.load(result.checkpoint, weights_only=True)["modules"]["left"]["policy"]
+    assert all(torch.isfinite(v).all() for v in weights.values())
+
+
+@pytest.mark.parametrize(("ablation", "switch"), [("no-stage1", "use_stage1"), ("no-gc", "use_grasp_centre"),
+                                                  ("no-bonus", "use_bonus")])
+def test_ablations_switch_the_env_reward(ablation, switch):
+    reward = TeacherConfig(ablation=ablation).env_config().reward
+    assert getattr(reward, switch) is False
+    others = {"use_stage1", "use_grasp_centre", "use_bonus"} - {switch}
+    assert all(getattr(reward, name) for name in others)
+    assert all(getattr(TeacherConfig().env_config().reward, name) for name in others | {switch})
+
+
+def test_env_overrides_and_their_errors():
+    config = TeacherConfig(env_overrides=dict(map(parse_override, ["episode_length=50", "reward.gate=or",
+                                                                   "include_targets=false"])), seed=7)
+    env = config.env_config()
+    assert (env.episode_length, env.reward.gate, env.include_targets, env.seed) == (50, "or", False, 7)
+    with pytest.raises(ValueError, match="no such field"):
+        TeacherConfig(env_overrides={"reward.nope": 1}).env_config()
+    with pytest.raises(ValueError, match="algo"):
+        TeacherConfig(algo="sac")
+
+
+def test_cli_trains_and_resumes(tmp_path, capsys):
+    out = tmp_path / "run"
+    args = ["train", "teacher", "--taskset", str(tiny_taskset_file()), "--group", "(pour, vessel, vessel)",
+            "--num-envs", "2", "--nthread", "1", "--iterations", "1", "--net", "8,8", "--ablation", "no-bonus",
+            "--env", "episode_length=12", "--out", str(out), "--no-progress", "--json"]
+    assert main(args) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["iteration"] == 1 and Path(summary["checkpoint"]).exists()
+    assert json.loads((out / "config.json").read_text())["env"]["reward"]["use_bonus"] is False
+    assert main([*args[:8], "--iterations", "2", "--out", str(out), "--resume", "--no-progress"]) == 0
+    assert "resuming" in capsys.readouterr().out and latest_checkpoint(out).name == "iter_0000002.pt"
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["train", "teacher", "--help"])
+    assert "--ablation" in capsys.readouterr().out
