@@ -30,7 +30,7 @@ def test_every_task_steps_with_zero_and_random_actions(taskset):
     zero = {s: torch.zeros(env.num_envs, 22) for s in env.agents}
     generator = torch.Generator().manual_seed(0)
     for step in range(6):
-        obs, rewards, terminated, truncated, info = env.step(zero if step < 3 else random_actions(env, generator))
+        obs, rewards, terminated, truncated, _ = env.step(zero if step < 3 else random_actions(env, generator))
         for side in env.agents:
             assert torch.isfinite(obs[side]).all() and torch.isfinite(rewards[side]).all()
             assert rewards[side].shape == terminated[side].shape == truncated[side].shape == (env.num_envs, 1)
@@ -144,8 +144,8 @@ def test_skrl_wrapper_exposes_spaces_and_steps(taskset):
     assert wrapped.observation_space("left").shape == (wrapped.env.observation_size,)
     assert wrapped.action_space("right").shape == (22,)
     assert wrapped.state_space("left").shape == (2 * wrapped.env.observation_size,)
-    obs, _ = wrapped.reset()
-    obs, rewards, terminated, truncated, _ = wrapped.step({s: torch.zeros(2, 22) for s in wrapped.possible_agents})
+    wrapped.reset()
+    _, rewards, _, _, _ = wrapped.step({s: torch.zeros(2, 22) for s in wrapped.possible_agents})
     state = wrapped.state()
     assert state["left"].shape == (2, 2 * wrapped.env.observation_size) and torch.equal(state["left"], state["right"])
     assert rewards["left"].shape == (2, 1)

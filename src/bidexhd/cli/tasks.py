@@ -11,6 +11,7 @@ import numpy as np
 from bidexhd.assets.registry import AssetRegistry
 from bidexhd.cli.data import add_source_arguments, source_options
 from bidexhd.cli.output import parse_group, print_json, print_table
+from bidexhd.cli.validate import add_parser as add_validate_parser
 from bidexhd.datasets.sources import load_source
 from bidexhd.tasks.builder import build_taskset
 from bidexhd.tasks.config import TaskBuildConfig
@@ -41,6 +42,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     show.add_argument("--taskset", default=DEFAULT_TASKSET)
     show.add_argument("--json", action="store_true", help="print JSON")
     show.set_defaults(handler=show_command)
+    add_validate_parser(commands, DEFAULT_TASKSET)
 
 
 def build(args: argparse.Namespace) -> tuple[TaskSet, float]:

@@ -4,9 +4,10 @@ The replay is kinematic: each frame the objects are put at their demonstration p
 their retargeted joints, then MuJoCo's collision detection runs on the scene. Stepping physics instead
 would let contacts push the hands out of the objects and hide exactly the penetrations we look for.
 A task is invalid when a hand sinks into an object deeper than `penetration_threshold` in more than
-`penetration_share` of the frames, when a palm misses its target (position or orientation) in more than
-`palm_error_share` of the frames (the IK could not reach it: joint limits, arm workspace), or when a hand
-ends up farther than `reach_distance` from its object at the reference frame.
+`penetration_share` of the judged frames, when a palm misses its target (position or orientation) in more
+than `palm_error_share` of them (the IK could not reach it: joint limits, arm workspace), or when at the
+reference frame a hand is more than `reach_distance` farther from its object than the human hand was.
+Judged frames: the tracked segment by default, since the policy learns its own approach (stage 1).
 """
 
 from __future__ import annotations
@@ -20,10 +21,11 @@ import mujoco
 import numpy as np
 
 from bidexhd.sim import leap_constants as leap
-from bidexhd.sim.retarget import RetargetConfig, RetargetResult, Retargeter, object_geoms, robot_qpos
-from bidexhd.sim.scene import Scene, SceneConfig, build_scenes
+from bidexhd.sim.retarget import RetargetConfig, Retargeter, RetargetResult, object_geoms, robot_qpos
+from bidexhd.sim.scene import Scene, SceneConfig, build_scene
 from bidexhd.tasks.taskset import Task, TaskSet
 from bidexhd.utils.progress import progress
+from bidexhd.utils.rotations import rotate
 
 
 @dataclass(kw_only=True)
@@ -38,30 +40,42 @@ class ReplayConfig:
     """rad: a frame also misses when a palm is turned this far from its target."""
     palm_error_share: float = 0.05
     """Largest share of frames that may miss."""
+    segment: str = "tracked"
+    """Frames the thresholds apply to: "tracked" (reference..end, what stage 2 tracks; the approach before
+    it is the policy's own) or "all"."""
     reach_distance: float = 0.03
-    """m: at the reference frame each hand must be at most this far from the object it handles."""
+    """m: at the reference frame a hand may be at most this much farther from its object than the human
+    hand was (the human is 4-14 cm away in some tasks whose reference precedes a grasp)."""
     retarget: RetargetConfig = field(default_factory=RetargetConfig)
     """How the human hands are retargeted before the replay."""
 
 
 @dataclass
 class TaskReport:
-    """Outcome of replaying one task; distances in m, angles in rad, over all frames and both sides."""
+    """Outcome of replaying one task; distances in m, angles in rad, over both sides."""
 
     task_id: str
     embodiment: str
     valid: bool
     reason: str
+    notes: str
+    """Findings that do not invalidate the task (e.g. a hand that grasps after the reference frame)."""
     frames: int
+    """Frames judged (the segment of `ReplayConfig.segment`); every statistic below is over them."""
     max_penetration: float
     share_penetrating: float
+    """Share of frames where either hand is deeper than `penetration_threshold` in an object."""
     palm_error_median: float
     palm_error_max: float
     palm_rotation_max: float
     share_missing: float
+    """Share of frames where either palm misses its target (position or orientation threshold)."""
     tip_error_median: float
+    """Robot tip sites to the human fingertips."""
     reference_gap: dict[str, float]
-    """Per side: distance between the hand's colliders and its object at the reference frame."""
+    """Per side: distance between the hand's colliders and its object at the reference frame (< 0: inside)."""
+    human_reference_gap: dict[str, float]
+    """Per side: the demonstration's fingertips and palm to its object at the reference frame."""
     seconds: float
 
 
@@ -120,50 +134,75 @@ def reference_gaps(scene: Scene, task: Task, joints: dict[str, np.ndarray], limi
     return gaps
 
 
+def human_gaps(task: Task, taskset_assets: dict, frame: int) -> dict[str, float]:
+    """Per side, the demonstration's own hand–object distance at `frame`: fingertips and palm target to the
+    object's surface samples."""
+    gaps = {}
+    for side in leap.SIDES:
+        key = leap.HANDED_OBJECT[side]
+        asset = taskset_assets[task.tool_mesh if key == "tool" else task.object_mesh]
+        tr = task.trajectory
+        points = rotate(tr[f"{key}_quat"][frame], asset.surface_points) + tr[f"{key}_pos"][frame]
+        hand = np.vstack([tr[f"{side}_fingertips"][frame], tr[f"{side}_palm_pos"][frame]])
+        gaps[side] = float(np.linalg.norm(points[None] - hand[:, None], axis=-1).min())
+    return gaps
+
+
 def judge(task: Task, result: RetargetResult, depth: np.ndarray, gaps: dict[str, float],
-          config: ReplayConfig) -> list[str]:
-    """Human-readable reasons why the task is invalid (empty when it is valid)."""
-    reasons, cm = [], 100.0
+          human: dict[str, float], config: ReplayConfig) -> tuple[list[str], list[str]]:
+    """(reasons the task is invalid, notes that do not invalidate it), human-readable."""
+    reasons, notes, cm = [], [], 100.0
+    frames = segment_frames(task, config)
     for k, side in enumerate(leap.SIDES):
-        obj = leap.HANDED_OBJECT[side]
-        deep = depth[:, k] > config.penetration_threshold
+        obj, d = leap.HANDED_OBJECT[side], depth[frames, k]
+        deep = d > config.penetration_threshold
         if deep.mean() > config.penetration_share:
-            reasons.append(f"penetration: {side} hand up to {depth[:, k].max() * cm:.1f} cm inside an object in "
-                           f"{deep.mean():.0%} of frames (limit {config.penetration_threshold * cm:.1f} cm in "
-                           f"≤ {config.penetration_share:.0%})")
-        pos, rot = result.palm_position_error[side], result.palm_rotation_error[side]
+            reasons.append(f"penetration: {side} hand up to {d.max() * cm:.1f} cm inside an object in "
+                           f"{deep.mean():.0%} of {config.segment} frames "
+                           f"(limit {config.penetration_threshold * cm:.1f} cm in ≤ {config.penetration_share:.0%})")
+        pos, rot = result.palm_position_error[side][frames], result.palm_rotation_error[side][frames]
         miss = (pos > config.palm_error_threshold) | (rot > config.palm_rotation_threshold)
         if miss.mean() > config.palm_error_share:
-            reasons.append(f"reach: {side} palm misses its target in {miss.mean():.0%} of frames (up to "
-                           f"{pos.max() * cm:.1f} cm, {np.degrees(rot.max()):.0f}°; limit "
+            reasons.append(f"reach: {side} palm misses its target in {miss.mean():.0%} of {config.segment} frames "
+                           f"(up to {pos.max() * cm:.1f} cm, {np.degrees(rot.max()):.0f}°, limit "
                            f"{config.palm_error_threshold * cm:.1f} cm, "
                            f"{np.degrees(config.palm_rotation_threshold):.0f}° in ≤ {config.palm_error_share:.0%})")
-        if gaps[side] > config.reach_distance:
+        if gaps[side] > human[side] + config.reach_distance:
             reasons.append(f"reach: {side} hand {gaps[side] * cm:.1f} cm from the {obj} at the reference frame "
-                           f"{task.reference} (limit {config.reach_distance * cm:.1f} cm)")
-    return reasons
+                           f"{task.reference}, the human hand {human[side] * cm:.1f} cm (limit "
+                           f"+{config.reach_distance * cm:.1f} cm)")
+        if human[side] > config.reach_distance:
+            notes.append(f"the human {side} hand is {human[side] * cm:.1f} cm from the {obj} at the reference frame "
+                         f"{task.reference}: the reference frame precedes that grasp")
+    return reasons, notes
 
 
-def validate_task(scene: Scene, task: Task, config: ReplayConfig | None = None,
+def segment_frames(task: Task, config: ReplayConfig) -> slice:
+    if config.segment not in ("tracked", "all"):
+        raise ValueError(f"ReplayConfig.segment must be 'tracked' or 'all', not {config.segment!r}")
+    return slice(task.reference, task.end + 1) if config.segment == "tracked" else slice(None)
+
+
+def validate_task(scene: Scene, task: Task, assets: dict, config: ReplayConfig | None = None,
                   result: RetargetResult | None = None) -> TaskReport:
-    """Retarget (unless `result` is given) and replay one task in its scene."""
+    """Retarget (unless `result` is given) and replay one task in its scene; `assets` is `TaskSet.assets`."""
     config, start = config or ReplayConfig(), time.perf_counter()
     result = result or Retargeter(scene, config.retarget).retarget(task)
     depth = penetrations(scene, task, result.joints)
-    gaps = reference_gaps(scene, task, result.joints)
-    reasons = judge(task, result, depth, gaps, config)
-    sides = leap.SIDES
-    pos = np.stack([result.palm_position_error[s] for s in sides], axis=1)
-    rot = np.stack([result.palm_rotation_error[s] for s in sides], axis=1)
+    gaps, human = reference_gaps(scene, task, result.joints), human_gaps(task, assets, task.reference)
+    reasons, notes = judge(task, result, depth, gaps, human, config)
+    frames, sides = segment_frames(task, config), leap.SIDES
+    pos = np.stack([result.palm_position_error[s][frames] for s in sides], axis=1)
+    rot = np.stack([result.palm_rotation_error[s][frames] for s in sides], axis=1)
     miss = (pos > config.palm_error_threshold) | (rot > config.palm_rotation_threshold)
     return TaskReport(
         task_id=task.task_id, embodiment=scene.config.embodiment, valid=not reasons, reason="; ".join(reasons),
-        frames=task.num_frames, max_penetration=float(depth.max()),
-        share_penetrating=float((depth > config.penetration_threshold).any(axis=1).mean()),
+        notes="; ".join(notes), frames=int(depth[frames].shape[0]), max_penetration=float(depth[frames].max()),
+        share_penetrating=float((depth[frames] > config.penetration_threshold).any(axis=1).mean()),
         palm_error_median=float(np.median(pos)), palm_error_max=float(pos.max()), palm_rotation_max=float(rot.max()),
         share_missing=float(miss.any(axis=1).mean()),
-        tip_error_median=float(np.median(np.concatenate([result.tip_error[s].ravel() for s in sides]))),
-        reference_gap=gaps, seconds=time.perf_counter() - start,
+        tip_error_median=float(np.median(np.concatenate([result.tip_error[s][frames].ravel() for s in sides]))),
+        reference_gap=gaps, human_reference_gap=human, seconds=time.perf_counter() - start,
     )
 
 
@@ -171,9 +210,13 @@ def validate_taskset(taskset: TaskSet, scene_config: SceneConfig | None = None, 
                      tasks: list[Task] | None = None, show_progress: bool = True) -> list[TaskReport]:
     """Reports for `tasks` (default: every task of the set, valid or not), in order."""
     tasks = taskset.tasks if tasks is None else tasks
-    scenes = build_scenes(taskset, scene_config, tasks)
-    return [validate_task(scene, task, config)
-            for task, scene in progress(list(zip(tasks, scenes, strict=True)), "replaying tasks", show_progress)]
+    reports, scene = [], None
+    # One scene at a time: a compiled scene is ~100 MB, `build_scenes` would hold one per mesh pair.
+    for task in progress(tasks, "replaying tasks", show_progress):
+        if scene is None or (scene.tool_mesh, scene.object_mesh) != (task.tool_mesh, task.object_mesh):
+            scene = build_scene(taskset.assets[task.tool_mesh], taskset.assets[task.object_mesh], scene_config)
+        reports.append(validate_task(scene, task, taskset.assets, config))
+    return reports
 
 
 def mark_tasks(taskset: TaskSet, reports: list[TaskReport]) -> None:

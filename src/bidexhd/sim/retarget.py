@@ -1,15 +1,12 @@
-"""Retarget human hands to robot joints with mink (paper §4.2): hand joints from the fingertips, arm or
-floating-wrist joints from the palm pose, one differential-IK QP per iteration for both sides together.
+"""Retarget human hands to robot joints with mink (paper §4.2): LEAP joints from the fingertips, arm or
+floating-wrist joints from the palm pose; one differential-IK QP per iteration for both sides together.
 
-Per frame the QP holds, for each side: a `FrameTask` on the palm site (pose of the task's palm target),
-position-only `FrameTask`s on the four tip sites (human fingertips scaled about the palm target by
-`tip_scale`), a `PostureTask` toward the open hand, `ConfigurationLimit` (joint limits) and a
-`CollisionAvoidanceLimit` between the finger geoms and both objects' convex pieces. The objects sit at
-their demonstration pose (free-joint qpos set each frame) and are frozen: their columns are removed from
-the collision rows so the QP cannot push an object away instead of moving a finger. The palm is not in
-the avoidance set on purpose: a palm target inside an object is a defect of the task, which replay
-validation should see as penetration rather than hide as a palm error. Each frame starts from the
-previous solution (the first from q = 0, with more iterations).
+Per frame and side the QP holds a `FrameTask` on the palm site (the task's palm target pose), position-only
+`FrameTask`s on the four tip sites (human fingertips, scaled about the palm target by `tip_scale`), a
+`PostureTask` toward the open hand and `ConfigurationLimit`. Fingers and palm are kept out of both objects
+(`FingerContacts`: a hard no-deeper limit plus a soft push-out task), the objects sitting, frozen, at their
+demonstration pose. Frames are warm-started from the previous solution; the floating wrist is set in closed
+form each frame and stuck arms are restarted from other seeds (see `floating_wrist`, `_reseed_arm`).
 """
 
 from __future__ import annotations
@@ -22,22 +19,26 @@ import mink
 import mujoco
 import numpy as np
 from mink.tasks import BaseTask
+from scipy.spatial.transform import Rotation
 
 from bidexhd.sim import leap_constants as leap
-from bidexhd.sim.scene import Scene
+from bidexhd.sim.scene import PALM_DOWN, Scene
 from bidexhd.tasks.taskset import Task
-from bidexhd.utils.rotations import quat_distance
+from bidexhd.utils.rotations import quat_distance, quat_to_matrix
 
 
 @dataclass(kw_only=True)
 class RetargetConfig:
-    tip_scale: float = 1.1
-    """Fingertip targets = palm target + tip_scale × (human tip − palm target). LEAP is ~1.25× a human hand."""
-    palm_position_cost: float = 1.0
+    tip_scale: float = 1.0
+    """Tip targets = palm target + tip_scale × (human tip − palm target). LEAP is ~1.25× a human hand; on
+    half the default set 1.0 / 1.1 / 1.2 / 1.25 leave the tips 0.9 / 1.2 / 2.2 / 2.6 cm (median) from the
+    human tips and 0.9 / 0.6 / 0.3 / 0.3 cm from their own targets, 20-21 of 26 tasks valid at each: 1.0 keeps
+    the contacts where the human made them."""
+    palm_position_cost: float = 10.0
     """Weight of the palm position error (per metre)."""
-    palm_orientation_cost: float = 0.3
+    palm_orientation_cost: float = 3.0
     """Weight of the palm orientation error (per radian)."""
-    tip_cost: float = 0.5
+    tip_cost: float = 1.0
     """Weight of each fingertip position error (per metre)."""
     posture_cost: float = 1e-3
     """Weight pulling the hand joints toward the open hand (q = 0); wrist and arm joints get a tenth."""
@@ -50,17 +51,27 @@ class RetargetConfig:
     step_tolerance: float = 1e-4
     """Stop iterating a frame once the largest joint step is below this (rad or m)."""
     avoid_collisions: bool = True
-    """Keep finger geoms out of the objects with mink's CollisionAvoidanceLimit."""
+    """Keep fingers (and palm) out of the objects (`FingerContacts`)."""
+    palm_avoids_collisions: bool = True
+    """Also keep the palm out of the objects, by moving the wrist or arm (the palm target gives way)."""
     collision_min_distance: float = 0.0
     """Distance the fingers must keep from the objects (m); 0 allows touching."""
     collision_detection_distance: float = 0.01
     """Finger–object pairs closer than this (m) get an avoidance constraint."""
-    collision_gain: float = 0.5
+    collision_gain: float = 1.0
     """Share of the remaining finger–object gap an iteration may close, in (0, 1]."""
-    push_out_cost: float = 100.0
+    push_out_cost: float = 10.0
     """Weight of moving penetrating fingers out of the objects (per metre), against `tip_cost`."""
-    frame_stride: int = 1
-    """Solve every k-th frame (and the last) and interpolate joints linearly in between."""
+    reseed_error: float = 0.02
+    """Arm only: restart an arm's palm IK from other seeds when it still misses by this (m + 5 cm/rad)."""
+    reseed_starts: int = 6
+    """Random seeds per restart (besides the current joints and q = 0)."""
+    reseed_iterations: int = 60
+    """Palm-only IK iterations per seed."""
+    max_reseeds: int = 20
+    """Restarts per task at most: an unreachable target would otherwise restart every frame."""
+    seed: int = 0
+    """Seed of the restarts' random joint configurations."""
     solver: str = "daqp"
     """qpsolvers backend."""
 
@@ -83,27 +94,31 @@ class RetargetResult:
 
 
 class FingerContacts:
-    """Finger–object contact rows of the current configuration, shared by `HoldLimit` and `PushOutTask`.
+    """Hand–object contact rows of the current configuration, shared by `HoldLimit` and `PushOutTask`.
 
-    Pairs come from MuJoCo's own broad- and narrow-phase (`mj_collision` on a model copy where only
-    finger–object pairs collide and objects have a margin of `detection_distance`): the 60 finger geoms ×
-    up to 41 object pieces cost one C call, where mink's CollisionAvoidanceLimit queries pairs one by one.
-    Row k is the approach rate of contact k, `G[k] @ v`, using only the hand joints' columns: the objects,
-    frozen at their demonstration pose, are never pushed, and the palm keeps priority (no finger holds the
-    wrist or arm back). `slack[k] = gain × (distance − min_distance)` is the approach the step may take.
+    Why not mink's CollisionAvoidanceLimit: it queries 60 finger geoms × up to 41 object pieces pair by pair
+    and only holds geoms already inside. Here `mj_collision` runs on a model copy where only hand–object
+    pairs collide (objects with a margin of `detection_distance`). Row k is the approach rate `G[k] @ v`
+    of contact k; objects get no columns (they are frozen), finger rows only the hand joints' columns (a
+    finger never holds the wrist or arm back: the palm target keeps priority), palm rows every robot
+    joint. `slack[k] = gain × (distance − min_distance)` is the approach one step may take (< 0: inside).
     """
 
-    def __init__(self, scene: Scene, detection_distance: float, min_distance: float, gain: float):
+    def __init__(self, scene: Scene, detection_distance: float, min_distance: float, gain: float,
+                 palm: bool = True):
         model = copy.copy(scene.model)  # the scene's own contact settings stay untouched
         fingers = [g for side in scene.sides for g in finger_geoms(model, side)]
+        palms = [g for side in scene.sides for g in palm_geoms(model, side)] if palm else []
         objects = object_geoms(model, scene)
         model.geom_contype[:], model.geom_conaffinity[:] = 0, 0
-        model.geom_contype[fingers], model.geom_conaffinity[objects] = 1, 1
+        model.geom_contype[fingers + palms], model.geom_conaffinity[objects] = 1, 1
         model.geom_margin[objects] = detection_distance
         self.model, self.min_distance, self.gain = model, min_distance, gain
         self.is_object = np.zeros(model.ngeom, dtype=bool)
         self.is_object[objects] = True
-        self.hand_dofs = np.concatenate([i.dof_adr[leap.WRIST_DOF:] for i in scene.sides.values()])
+        hand_dofs = np.concatenate([i.dof_adr[leap.WRIST_DOF:] for i in scene.sides.values()])
+        robot_dofs = np.concatenate([i.dof_adr for i in scene.sides.values()])
+        self.columns = {g: robot_dofs for g in palms} | {g: hand_dofs for g in fingers}
         self._jac = np.zeros((3, model.nv))
         self.G, self.slack = np.zeros((0, model.nv)), np.zeros(0)
 
@@ -117,7 +132,8 @@ class FingerContacts:
             # The normal points from geom1 to geom2: along it, away from the object when the finger is geom2.
             finger, sign = (geoms[k, 1], 1.0) if self.is_object[geoms[k, 0]] else (geoms[k, 0], -1.0)
             mujoco.mj_jac(model, data, self._jac, None, pos[k], model.geom_bodyid[finger])
-            self.G[k, self.hand_dofs] = -sign * (normal[k] @ self._jac[:, self.hand_dofs])
+            cols = self.columns[finger]
+            self.G[k, cols] = -sign * (normal[k] @ self._jac[:, cols])
         self.slack = self.gain * (dist - self.min_distance)
         data.ncon = 0  # these contacts belong to the model copy, not to the scene
 
@@ -139,12 +155,11 @@ class PushOutTask(BaseTask):
     """Soft task: fingers inside an object (or nearer than `min_distance`) move out by `slack`."""
 
     def __init__(self, contacts: FingerContacts, cost: float):
-        self.contacts, self.weight = contacts, np.sqrt(cost)
+        self.contacts, self.weight = contacts, cost
 
     def compute_qp_residual(self, configuration: mink.Configuration):
-        c = self.contacts
-        inside = c.slack < 0.0
-        return self.weight * c.G[inside], self.weight * c.slack[inside], 0.0
+        inside = self.contacts.slack < 0.0
+        return self.weight * self.contacts.G[inside], self.weight * self.contacts.slack[inside], 0.0
 
     def compute_qp_objective(self, configuration: mink.Configuration) -> mink.Objective:
         W, e, _ = self.compute_qp_residual(configuration)
@@ -157,6 +172,11 @@ def finger_geoms(model: mujoco.MjModel, side: str) -> list[int]:
     return [g for g in range(model.ngeom) if model.geom_contype[g]
             and (name := model.body(model.geom_bodyid[g]).name).startswith(prefix) and name != f"{prefix}palm"
             and any(name.endswith(b) for b in ("_bs", "_px", "_md", "_ds", "_mp"))]
+
+
+def palm_geoms(model: mujoco.MjModel, side: str) -> list[int]:
+    palm = model.body(f"{leap.PREFIX[side]}palm").id
+    return [g for g in range(model.ngeom) if model.geom_contype[g] and model.geom_bodyid[g] == palm]
 
 
 def object_geoms(model: mujoco.MjModel, scene: Scene) -> list[int]:
@@ -175,6 +195,26 @@ def set_objects(scene: Scene, qpos: np.ndarray, task: Task, frame: int) -> None:
 def tip_targets(task: Task, side: str, frame: int, scale: float) -> np.ndarray:
     palm = task.trajectory[f"{side}_palm_pos"][frame]
     return palm + scale * (task.trajectory[f"{side}_fingertips"][frame] - palm)
+
+
+def floating_wrist(scene: Scene, side: str, palm_pos: np.ndarray, palm_quat: np.ndarray,
+                   previous: np.ndarray) -> np.ndarray:
+    """Closed-form wrist joints of the floating embodiment for a palm pose: the wrist body sits at the
+    q = 0 palm centre, so the slides are the palm offset and the hinges (x, then y, then z, intrinsic)
+    the Euler angles of R_palm · PALM_DOWNᵀ. Of the two Euler solutions, the one nearest `previous`.
+
+    Why: hinges limited to ±π trap differential IK at a limit when a hand turns past it (inspect tasks
+    turn the tool by up to 180°, leaving 60° errors); the other solution is the same rotation within
+    limits, at the price of a jump of the virtual wrist's joints."""
+    start = scene.model.body(f"{leap.PREFIX[side]}wrist").pos
+    a, b, c = Rotation.from_matrix(quat_to_matrix(palm_quat) @ PALM_DOWN.T).as_euler("XYZ")
+    wrap = lambda x: (x + np.pi) % (2 * np.pi) - np.pi  # noqa: E731
+    branches = np.array([[a, b, c], [wrap(a + np.pi), wrap(np.pi - b), wrap(c + np.pi)]])
+    limit = leap.WRIST_HINGE_RANGE
+    branches = np.clip(branches, -limit, limit)
+    best = branches[np.argmin(np.abs(branches - previous[3:]).sum(axis=1))]
+    slides = np.clip(palm_pos - start, -leap.WRIST_SLIDE_RANGE, leap.WRIST_SLIDE_RANGE)
+    return np.concatenate([slides, best])
 
 
 class Retargeter:
@@ -200,14 +240,15 @@ class Retargeter:
         self.contacts = None
         if cfg.avoid_collisions:
             self.contacts = FingerContacts(scene, cfg.collision_detection_distance, cfg.collision_min_distance,
-                                           cfg.collision_gain)
+                                           cfg.collision_gain, cfg.palm_avoids_collisions)
             self.limits.append(HoldLimit(self.contacts))
             self.tasks.append(PushOutTask(self.contacts, cfg.push_out_cost))
 
     def _set_targets(self, task: Task, frame: int) -> None:
         for side in self.scene.sides:
-            pose = np.concatenate([task.trajectory[f"{side}_palm_quat"][frame], task.trajectory[f"{side}_palm_pos"][frame]])
-            self.palm_tasks[side].set_target(mink.SE3(pose))
+            tr = task.trajectory
+            self.palm_tasks[side].set_target(mink.SE3(np.concatenate([tr[f"{side}_palm_quat"][frame],
+                                                                      tr[f"{side}_palm_pos"][frame]])))
             for tip_task, target in zip(self.tip_tasks[side], tip_targets(task, side, frame, self.config.tip_scale),
                                         strict=True):
                 tip_task.set_target(mink.SE3.from_translation(target))
@@ -223,24 +264,65 @@ class Retargeter:
     def solve_frame(self, task: Task, frame: int, iterations: int) -> np.ndarray:
         qpos = self.configuration.data.qpos
         set_objects(self.scene, qpos, task, frame)
+        if self.scene.config.embodiment == "floating":
+            for side, index in self.scene.sides.items():
+                adr = index.qpos_adr[: leap.WRIST_DOF]
+                qpos[adr] = floating_wrist(self.scene, side, task.trajectory[f"{side}_palm_pos"][frame],
+                                           task.trajectory[f"{side}_palm_quat"][frame], qpos[adr])
         self.configuration.update()
         self._set_targets(task, frame)
+        self._iterate(iterations)
+        # Restarts are spent on the first frame and the tracked segment, where the palm pose matters.
+        if self.scene.config.embodiment == "arm" and (frame == 0 or frame >= task.reference):
+            stuck = [s for s in self.scene.sides if self._palm_miss(s) > self.config.reseed_error]
+            for side in stuck if self.reseeds_left > 0 else []:
+                self.reseeds_left -= 1
+                self._reseed_arm(side)
+            if stuck:
+                self._iterate(iterations)
+        return self.configuration.q
+
+    def _iterate(self, iterations: int) -> None:
         for _ in range(iterations):
             if self._step() < self.config.step_tolerance:
                 break
-        return self.configuration.q
+
+    def _palm_miss(self, side: str) -> float:
+        """Palm error as one number: metres plus 5 cm per radian."""
+        error = self.palm_tasks[side].compute_error(self.configuration)
+        return float(np.linalg.norm(error[:3]) + 0.05 * np.linalg.norm(error[3:]))
+
+    def _reseed_arm(self, side: str) -> None:
+        """Palm-only IK for one arm from its current joints, q = 0 and random seeds; keep the best.
+
+        Why: from a poor start an arm joint runs into its limit (joint 6 at ±2π, joint 2 at 2.27 rad) and
+        warm-started IK never leaves; a restart finds another branch. The arm's joints may jump there."""
+        cfg, conf, index = self.config, self.configuration, self.scene.sides[side]
+        adr, (low, high) = index.qpos_adr[: leap.WRIST_DOF], index.ctrl_range[: leap.WRIST_DOF].T
+        randoms = self.rng.uniform(0.9 * low, 0.9 * high, (cfg.reseed_starts, len(adr)))
+        seeds = [conf.q[adr], np.zeros(len(adr)), *randoms]
+        best, best_q = np.inf, seeds[0]
+        for seed in seeds:
+            q = conf.q
+            q[adr] = seed
+            conf.update(q)
+            for _ in range(cfg.reseed_iterations):
+                velocity = mink.solve_ik(conf, [self.palm_tasks[side]], 1.0, cfg.solver, damping=cfg.damping,
+                                         limits=self.limits[:1])
+                conf.integrate_inplace(velocity, 1.0)
+            if (miss := self._palm_miss(side)) < best:
+                best, best_q = miss, conf.q[adr]
+        q = conf.q
+        q[adr] = best_q
+        conf.update(q)
 
     def retarget(self, task: Task) -> RetargetResult:
         start, cfg, scene = time.perf_counter(), self.config, self.scene
         self.configuration.update(scene.initial_qpos.copy())
-        n = task.num_frames
-        solved = sorted({*range(0, n, max(1, cfg.frame_stride)), n - 1})
-        qpos = np.stack([self.solve_frame(task, f, cfg.first_iterations if k == 0 else cfg.iterations)
-                         for k, f in enumerate(solved)])
-        frames = np.arange(n)
-        joints = {}
-        for side, index in scene.sides.items():
-            joints[side] = np.stack([np.interp(frames, solved, qpos[:, a]) for a in index.qpos_adr], axis=-1)
+        self.rng, self.reseeds_left = np.random.default_rng(cfg.seed), cfg.max_reseeds
+        qpos = np.stack([self.solve_frame(task, f, cfg.first_iterations if f == 0 else cfg.iterations)
+                         for f in range(task.num_frames)])
+        joints = {side: qpos[:, index.qpos_adr] for side, index in scene.sides.items()}
         errors = frame_errors(scene, task, joints)
         return RetargetResult(task.task_id, scene.config.embodiment, joints, *errors,
                               time.perf_counter() - start)
@@ -257,17 +339,13 @@ def robot_qpos(scene: Scene, task: Task, joints: dict[str, np.ndarray], frame: i
 
 def frame_errors(scene: Scene, task: Task, joints: dict[str, np.ndarray]):
     """Palm position, palm rotation and fingertip errors per frame and side (forward kinematics)."""
-    model, data = scene.model, mujoco.MjData(scene.model)
-    n = task.num_frames
-    pos = {s: np.zeros(n) for s in scene.sides}
-    rot = {s: np.zeros(n) for s in scene.sides}
+    model, data, n, quat, tr = scene.model, mujoco.MjData(scene.model), task.num_frames, np.zeros(4), task.trajectory
+    pos, rot = ({s: np.zeros(n) for s in scene.sides} for _ in range(2))
     tips = {s: np.zeros((n, len(leap.TIP_BODIES))) for s in scene.sides}
-    quat = np.zeros(4)
     for f in range(n):
         data.qpos[:] = robot_qpos(scene, task, joints, f)
         mujoco.mj_kinematics(model, data)
         for side, index in scene.sides.items():
-            tr = task.trajectory
             pos[side][f] = np.linalg.norm(data.site_xpos[index.palm_site_id] - tr[f"{side}_palm_pos"][f])
             mujoco.mju_mat2Quat(quat, data.site_xmat[index.palm_site_id])
             rot[side][f] = quat_distance(quat, tr[f"{side}_palm_quat"][f])
@@ -276,4 +354,5 @@ def frame_errors(scene: Scene, task: Task, joints: dict[str, np.ndarray]):
 
 
 def retarget_task(scene: Scene, task: Task, config: RetargetConfig | None = None) -> RetargetResult:
+    """Joint trajectories of both sides for every frame of `task` in `scene`."""
     return Retargeter(scene, config).retarget(task)

@@ -1,0 +1,80 @@
+"""`bidexhd tasks validate`: retarget and replay every task, mark the invalid ones, write a report.
+
+Registered by `bidexhd.cli.tasks.register` through `add_parser`. Simulation modules are imported by the
+handler only, so `bidexhd --help` stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections import Counter
+from pathlib import Path
+
+from bidexhd.cli.output import print_json, print_table
+
+EMBODIMENTS = ("floating", "arm")
+
+
+def add_parser(commands: argparse._SubParsersAction, default_taskset: str) -> None:
+    parser = commands.add_parser(
+        "validate", help="replay retargeted hands against the demonstrations and mark invalid tasks",
+        description="Retarget the human hands to the robot (mink IK), replay each task kinematically and mark "
+                    "tasks invalid when a hand penetrates an object or cannot reach its palm targets. The task "
+                    "set is rewritten with the marks; <stem>.<embodiment>.validation.json/.md are written.")
+    parser.add_argument("taskset", nargs="?", default=default_taskset, help="task-set file (.npz)")
+    parser.add_argument("--embodiment", choices=EMBODIMENTS, default="floating", help="robot to replay")
+    parser.add_argument("--report", help="folder for the report files (default: next to the task set)")
+    parser.add_argument("--out", help="write the marked task set here instead of over TASKSET")
+    parser.add_argument("--task", action="append", default=[], help="only this task id; repeatable")
+    parser.add_argument("--segment", choices=("tracked", "all"), default="tracked",
+                        help="frames the thresholds apply to (default: the tracked reference..end segment)")
+    parser.add_argument("--penetration", type=float, default=0.015, help="penetration threshold (m)")
+    parser.add_argument("--palm-error", type=float, default=0.03, help="palm position error threshold (m)")
+    parser.add_argument("--json", action="store_true", help="print JSON")
+    parser.set_defaults(handler=validate_command)
+
+
+def reason_kind(part: str) -> str:
+    """'reach: left palm misses …' -> 'reach: left palm': one group per check and side."""
+    return " ".join(part.split()[:3])
+
+
+def grouped_reasons(reports) -> dict[str, int]:
+    counts = Counter(reason_kind(part) for r in reports if not r.valid for part in r.reason.split("; "))
+    return dict(counts.most_common())
+
+
+def validate_command(args: argparse.Namespace) -> int:
+    from bidexhd.sim.replay import ReplayConfig, mark_tasks, validate_taskset, write_reports
+    from bidexhd.sim.scene import SceneConfig
+    from bidexhd.tasks.taskset import TaskSet
+
+    path = Path(args.taskset)
+    taskset = TaskSet.load(path)
+    tasks = [taskset.task(task_id) for task_id in args.task] if args.task else taskset.tasks
+    config = ReplayConfig(segment=args.segment, penetration_threshold=args.penetration,
+                          palm_error_threshold=args.palm_error)
+    start = time.perf_counter()
+    reports = validate_taskset(taskset, SceneConfig(embodiment=args.embodiment), config, tasks,
+                               show_progress=not args.json)
+    elapsed = time.perf_counter() - start
+    mark_tasks(taskset, reports)
+    out = Path(args.out) if args.out else path
+    taskset.save(out)
+    stem = f"{out.name.removesuffix('.npz')}.{args.embodiment}"
+    files = write_reports(reports, Path(args.report) if args.report else out.parent, stem, config)
+    valid = sum(r.valid for r in reports)
+    if args.json:
+        print_json({"taskset": str(out), "embodiment": args.embodiment, "tasks": len(reports), "valid": valid,
+                    "invalid_reasons": grouped_reasons(reports), "seconds": elapsed,
+                    "report": [str(f) for f in files], "reports": [vars(r) for r in reports]})
+        return 0
+    print_table(["task id", "valid", "max pen. (cm)", "palm err. max (cm)", "reason"],
+                [[r.task_id, r.valid, 100 * r.max_penetration, 100 * r.palm_error_max, r.reason[:90]]
+                 for r in reports])
+    print(f"\n{valid} of {len(reports)} tasks valid ({args.embodiment}, {elapsed:.1f} s)")
+    for kind, count in grouped_reasons(reports).items():
+        print(f"  {count:3d} × {kind}")
+    print(f"task set written to {out}; report: {', '.join(map(str, files))}")
+    return 0
