@@ -150,3 +150,15 @@ def test_skrl_wrapper_exposes_spaces_and_steps(taskset):
     assert state["left"].shape == (2, 2 * wrapped.env.observation_size) and torch.equal(state["left"], state["right"])
     assert rewards["left"].shape == (2, 1)
     wrapped.close()
+
+
+def test_an_object_out_of_reach_ends_the_episode(taskset):
+    env = BimanualEnv(taskset, 2, nthread=1)
+    env.reset(seed=0)
+    qpos = env.physics.qpos.copy()
+    adr = env._object_qpos[1]  # the tool
+    qpos[1, adr : adr + 3] = [1.5, 0.5, 0.8]
+    env.physics.set_state(np.array([1]), qpos[1:])
+    _, _, terminated, _, info = env.step({s: torch.zeros(2, 22) for s in env.agents})
+    assert terminated["right"][:, 0].tolist() == [False, True] and info["blowups"] == 0
+    env.close()

@@ -88,6 +88,7 @@ class BimanualEnv:
         self._span_rows = self._stack((self._high - self._low).expand(self.num_envs, -1).to(self.device))
         self._object_qpos = [s.object_qpos_adr for s in sides]
         self._rows = torch.arange(2 * self.num_envs, device=self.device)
+        self._workspace_centre = torch.tensor([0.0, self.scene.config.object_distance], device=self.device)
 
     # ---- public API -------------------------------------------------------------------------------------
     def reset(self, seed: int | None = None) -> tuple[dict[str, Tensor], dict]:
@@ -204,9 +205,13 @@ class BimanualEnv:
         return terms
 
     def _fell(self) -> Tensor:
-        z = self._quantities["obj_pos"][:, 2]
-        fallen = z < self.scene.table_height - self.config.fall_depth
-        return fallen[: self.num_envs] | fallen[self.num_envs :]
+        """An object fell below the table top, or flew out of reach (the public code's 0.85 m rule, measured
+        from the workspace centre): without the second test a flung object makes r_appro unbounded."""
+        pos = self._quantities["obj_pos"]
+        fallen = pos[:, 2] < self.scene.table_height - self.config.fall_depth
+        away = torch.linalg.vector_norm(pos[:, :2] - self._workspace_centre, dim=1) > self.config.max_object_distance
+        lost = fallen | away | (pos[:, 2] > self.scene.table_height + self.config.max_object_distance)
+        return lost[: self.num_envs] | lost[self.num_envs :]
 
     def _observations(self) -> dict[str, Tensor]:
         q = self._quantities or self._read()

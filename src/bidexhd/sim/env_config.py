@@ -42,5 +42,8 @@ class EnvConfig:
     """Size of the one-hot object identifier."""
     fall_depth: float = 0.05
     """An object this far below the table top has fallen: the episode ends."""
+    max_object_distance: float = 0.85
+    """An object farther than this (m) from the workspace centre (horizontally) or above the table is out
+    of reach: the episode ends (the public code's 0.85 m rule)."""
     seed: int = 0
     """Seed of the reset noise."""
