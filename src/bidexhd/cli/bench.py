@@ -18,14 +18,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     env.add_argument("--nthread", type=int, default=os.cpu_count() or 1)
     env.add_argument("--steps", type=int, default=50, help="control steps per timed run")
     env.add_argument("--repeats", type=int, default=3, help="timed runs per setting (median reported)")
+    env.add_argument("--torch-threads", type=int, default=1,
+                     help="torch threads (tiny per-env tensors gain nothing from more; they compete with MuJoCo)")
     env.add_argument("--backend", choices=("cpu",), default="cpu")
     env.add_argument("--json", action="store_true", help="print JSON")
     env.set_defaults(handler=bench_env_command)
 
 
 def bench_env_command(args: argparse.Namespace) -> int:
+    import torch
+
     from bidexhd.sim.bench import bench_env
     from bidexhd.tasks.taskset import TaskSet
+
+    torch.set_num_threads(args.torch_threads)
 
     taskset = TaskSet.load(args.taskset)
     results = [bench_env(taskset, n, args.nthread, args.steps, args.repeats) for n in args.num_envs]
