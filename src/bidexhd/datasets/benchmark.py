@@ -8,7 +8,6 @@ disk by the definition's content; a pair that cannot be built is reported, never
 from __future__ import annotations
 
 import json
-from collections.abc import Iterable
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
@@ -121,6 +120,3 @@ def _require_quality(registry: AssetRegistry, *clips: str) -> None:
         if not quality.passed:
             raise grab.GrabClipError(f"clip '{clip}' fails the quality filter: {quality.reason()}")
 
-
-def iter_group_keys(demos: Iterable[Demonstration]) -> list[tuple[str, str, str]]:
-    return sorted({tuple(d.meta.get("group", d.triplet)) for d in demos})

@@ -57,11 +57,6 @@ def quat_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     )
 
 
-def quat_conjugate(q: np.ndarray) -> np.ndarray:
-    q = np.asarray(q, dtype=float)
-    return q * np.array([1.0, -1.0, -1.0, -1.0])
-
-
 def rotate(quat_wxyz: np.ndarray, vectors: np.ndarray) -> np.ndarray:
     """Rotate `vectors` (..., 3) by `quat_wxyz` (..., 4), broadcasting leading axes."""
     return np.einsum("...ij,...j->...i", quat_to_matrix(quat_wxyz), np.asarray(vectors, dtype=float))
