@@ -119,7 +119,6 @@ def test_stage_two_starts_once_both_objects_hold_their_reference(taskset):
     """Teleport both objects to their reference positions and keep them there: stage 2 after u steps."""
     env = BimanualEnv(taskset, 1, nthread=1, config=EnvConfig(u=3, object_noise=0.0))
     env.reset(seed=0)
-    qpos = env._initial_qpos.copy()
     reference = env.task_data.reference_pos.numpy()
     zero = {s: torch.zeros(1, 22) for s in env.agents}
     stages = []
@@ -132,7 +131,6 @@ def test_stage_two_starts_once_both_objects_hold_their_reference(taskset):
         env.step(zero)
         stages.append(bool(env.stages.stage2[0]))
     assert stages == [False, False, True, True, True]
-    assert qpos.shape[0] == 1
     env.close()
 
 
