@@ -48,11 +48,12 @@ class RunLog:
     """metrics.csv (one row per iteration, appended across resumes) and our TensorBoard scalars.
 
     `start` is the iteration training resumes from: rows after it (written after the last checkpoint of a
-    run that crashed) are dropped, so every iteration appears once."""
+    run that crashed) are dropped, so every iteration appears once. `extra` columns (a student's imitation
+    error, say) follow the common ones."""
 
-    def __init__(self, run_dir: Path, keys: Sequence[str], start: int = 0):
+    def __init__(self, run_dir: Path, keys: Sequence[str], start: int = 0, extra: Sequence[str] = ()):
         self.columns = ["iteration", "env_steps", "wall_s", "episodes", *keys, "mean_reward", "env_fps", "fps",
-                        "blowups"]
+                        "blowups", *extra]
         path = run_dir / "metrics.csv"
         if path.exists() and path.stat().st_size:
             with path.open(newline="") as f:

@@ -131,6 +131,11 @@ class BimanualEnv:
         obs = self._observations()
         return torch.cat([obs["left"], obs["right"]], dim=1)
 
+    def quantities(self) -> dict[str, Tensor]:
+        """The current step's joint and sensor quantities, stacked (2N, ·): what the observations are built from
+        (the student's observation is computed from the same dict)."""
+        return self._quantities or self._read()
+
     def close(self) -> None:
         self.physics.close()
 

@@ -1,0 +1,87 @@
+"""Typed configuration of one student run: DAgger distillation of a category's teachers (paper §4.4, appendix C)."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from dataclasses import dataclass
+from typing import Any, Literal
+
+from bidexhd.sim.student_observations import K_CHOICES
+
+STUDENT_NETS = {"paper": (1024, 1024, 512, 512, 512, 256, 256), "cpu": (512, 512, 256), "tiny": (32, 32)}
+
+
+@dataclass(kw_only=True)
+class StudentConfig:
+    category: str = "lift"
+    """Task category (the verb); the student runs every Train task of the category's groups that have a teacher."""
+    teachers: tuple[str, ...] = ()
+    """Teacher run directories (`bidexhd train teacher`), one per sub-task group; each env is labelled by the
+    teacher of its task's group. All must share one env configuration."""
+    k_future: int = 5
+    """Future object positions in the observation (paper: K ∈ {0, 1, 2, 5}, 5 by default; 0 masks the input)."""
+    num_points: int = 512
+    """Points P per object cloud, drawn each step from the 4096 pre-sampled surface points (paper: 512)."""
+    point_noise: float = 0.002
+    """Std (m) of the Gaussian noise on every cloud point (the paper adds noise without giving its size)."""
+    taskset: str | None = None
+    """Task-set file; None: the one the first teacher trained on."""
+    num_envs: int = 64
+    """Parallel worlds (paper: 5000); env i runs task i mod M of the category's Train tasks."""
+    nthread: int | None = None
+    """MuJoCo rollout threads (None: all cores)."""
+    iterations: int = 500
+    """DAgger iterations, each `rollouts` control steps of every env, then `learning_epochs` passes over them."""
+    rollouts: int = 8
+    """Control steps per env per iteration (paper: 8)."""
+    learning_epochs: int = 5
+    """Passes over each iteration's data (paper: 5)."""
+    mini_batches: int = 4
+    """Mini-batches per epoch."""
+    expert_probability: float = 0.05
+    """Probability p that an env executes its teacher's action instead of the student's at a step (paper: 0.05);
+    drawn per env and step. Every step is labelled by the teacher either way."""
+    loss: Literal["mse", "huber"] = "mse"
+    """Imitation loss on the mean action: mse (paper) or huber (public code)."""
+    huber_delta: float = 0.01
+    """δ of the Huber loss (public code: 0.01)."""
+    learning_rate: float = 3e-4
+    """AdamW step size (paper)."""
+    weight_decay: float = 0.01
+    """AdamW weight decay (torch's default)."""
+    grad_norm_clip: float = 1.0
+    """Global gradient-norm clip (public code: 1)."""
+    hidden_sizes: tuple[int, ...] = STUDENT_NETS["cpu"]
+    """Head MLP widths after the 128-d PointNet embedding; public code (1024, 1024, 512, 512, 512, 256, 256)."""
+    activation: Literal["elu", "relu", "tanh"] = "elu"
+    """Head activation (public code: ELU)."""
+    checkpoint_interval: int = 100
+    """Write a checkpoint every this many iterations; 0: only at the end."""
+    seed: int = 0
+    """Seed of torch, numpy, Python, the env's reset noise and the point sampling."""
+    device: str = "cpu"
+    """Torch device of the students and teachers."""
+    torch_threads: int | None = 1
+    """Torch CPU threads (None: torch's default); 1 leaves the cores to MuJoCo (see TeacherConfig)."""
+
+    def __post_init__(self) -> None:
+        if self.k_future not in K_CHOICES:
+            raise ValueError(f"k_future {self.k_future} is not one of {', '.join(map(str, K_CHOICES))}")
+        if self.loss not in ("mse", "huber"):
+            raise ValueError(f"loss '{self.loss}' is not mse or huber")
+        if not 0.0 <= self.expert_probability <= 1.0:
+            raise ValueError(f"expert_probability must be in [0, 1], got {self.expert_probability}")
+        self.teachers = tuple(str(t) for t in self.teachers)
+        self.hidden_sizes = tuple(int(h) for h in self.hidden_sizes)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> StudentConfig:
+        names = {f.name for f in dataclasses.fields(cls)}
+        return cls(**{k: v for k, v in data.items() if k in names})
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2)

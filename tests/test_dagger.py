@@ -1,0 +1,106 @@
+"""DAgger students: a scripted teacher's actions are learnt, real teachers label per group, runs resume."""
+
+from __future__ import annotations
+
+import csv
+import functools
+import re
+import tempfile
+from pathlib import Path
+
+import pytest
+import torch
+
+from bidexhd.algorithms.checkpoint import latest_checkpoint
+from bidexhd.algorithms.student_config import StudentConfig
+from bidexhd.algorithms.teacher_pool import TeacherPool, check_compatible, load_teacher_runs
+from bidexhd.algorithms.train_student import resume_student_config, train_student
+from bidexhd.algorithms.train_teacher import train_teacher
+from bidexhd.sim.env import BimanualEnv
+from bidexhd.tasks.taskset import TaskSet
+from test_train_teacher import tiny_config, tiny_taskset_file
+
+
+@functools.cache
+def teacher_run(algo: str = "ippo", episode_length: int = 12) -> str:
+    run = Path(tempfile.mkdtemp(prefix=f"bidexhd-teacher-{algo}-")) / "run"
+    config = tiny_config(algo=algo, iterations=1, env_overrides={"episode_length": episode_length})
+    train_teacher(config, run, show_progress=False)
+    return str(run)
+
+
+def student_config(**changes) -> StudentConfig:
+    base = dict(category="pour", teachers=(teacher_run(),), taskset=str(tiny_taskset_file()), num_envs=2, nthread=1,
+                iterations=2, num_points=32, hidden_sizes=(64, 64), checkpoint_interval=1)
+    return StudentConfig(**{**base, **changes})
+
+
+def scripted_label(self, obs):
+    """An expert that pushes every joint back toward the middle of its range: a function of what the student sees."""
+    return {side: (-0.8 * o[:, :22]).clamp(-1.0, 1.0) for side, o in obs.items()}
+
+
+def read_rows(run_dir: Path) -> list[dict]:
+    with (run_dir / "metrics.csv").open() as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.slow
+def test_dagger_drives_the_students_action_error_down(tmp_path, monkeypatch):
+    monkeypatch.setattr(TeacherPool, "label", scripted_label)
+    result = train_student(student_config(iterations=30, learning_rate=1e-3, checkpoint_interval=0), tmp_path,
+                           show_progress=False)
+    errors = [float(r["action_mse"]) for r in read_rows(tmp_path)]
+    assert len(errors) == 30 and result.iteration == 30
+    assert sum(errors[-5:]) / 5 < 0.3 * sum(errors[:3]) / 3, errors
+
+
+def test_student_run_writes_the_teacher_layout_and_resumes(tmp_path):
+    result = train_student(student_config(iterations=2), tmp_path, show_progress=False)
+    assert sorted(p.name for p in (tmp_path / "checkpoints").glob("*.pt")) == ["iter_0000001.pt", "iter_0000002.pt"]
+    payload = torch.load(result.checkpoint, weights_only=True)
+    assert payload["policy"] == "student" and payload["groups"] == [("pour", "vessel", "vessel")]
+    assert {"left", "right", "learner"} <= set(payload["modules"])
+    rows = read_rows(tmp_path)
+    assert {"r1@0.05", "r2@0.1", "mean_reward", "fps", "action_mse", "expert_share"} <= set(rows[0])
+    assert [r["iteration"] for r in rows] == ["1", "2"]
+    assert (tmp_path / "config.json").exists() and list((tmp_path / "tensorboard").iterdir())
+    with pytest.raises(ValueError, match="already holds checkpoints"):
+        train_student(student_config(iterations=2), tmp_path, show_progress=False)
+    with pytest.raises(ValueError, match="k_future"):
+        train_student(student_config(iterations=3, k_future=0), tmp_path, resume=True, show_progress=False)
+    more = train_student(resume_student_config(tmp_path, iterations=3), tmp_path, resume=True, show_progress=False)
+    assert more.iteration == 3 and more.env_steps == 3 * 2 * 8
+    assert [r["iteration"] for r in read_rows(tmp_path)] == ["1", "2", "3"]
+    first = torch.load(tmp_path / "checkpoints" / "iter_0000001.pt", weights_only=True)["modules"]["left"]["policy"]
+    last = torch.load(latest_checkpoint(tmp_path), weights_only=True)["modules"]["left"]["policy"]
+    assert not torch.equal(first["mean.weight"], last["mean.weight"]) and last["norm.count"] > first["norm.count"]
+
+
+@pytest.mark.parametrize("algo", ["ippo", "ppo"])
+def test_teachers_label_per_hand_or_on_both_hands(algo):
+    runs = load_teacher_runs([teacher_run(algo)])
+    env = BimanualEnv(TaskSet.load(tiny_taskset_file()), 2, nthread=1, config=runs[0].config.env_config())
+    try:
+        obs, _ = env.reset(seed=0)
+        pool = TeacherPool(runs, env)
+        labels = pool.label(obs)
+        assert labels["left"].shape == labels["right"].shape == (2, 22)
+        changed = pool.label({"left": obs["left"], "right": obs["right"] + 1.0})
+        # IPPO's left hand never sees the right observation; the centralised PPO teacher does
+        assert torch.equal(changed["left"], labels["left"]) == (algo == "ippo")
+        assert not torch.equal(changed["right"], labels["right"])
+    finally:
+        env.close()
+
+
+def test_teachers_must_share_the_env_configuration_and_one_group_each(tmp_path):
+    short = load_teacher_runs([teacher_run()])[0]
+    longer = load_teacher_runs([teacher_run("ippo", 20)])[0]
+    with pytest.raises(ValueError, match="teaches group"):
+        check_compatible([short, longer])
+    longer.config.group = ("pour", "vessel", "figure")
+    with pytest.raises(ValueError, match=re.escape(longer.run_dir) + ": env configuration differs .*episode_length"):
+        check_compatible([short, longer])
+    with pytest.raises(ValueError, match="no tasks of category 'lift'"):
+        train_student(student_config(category="lift"), tmp_path, show_progress=False)
