@@ -9,6 +9,9 @@ bookkeeping, the run directory, resumable checkpoints and Ctrl-C handling.
 Resuming restores weights, optimisers, normalisers, schedulers, the iteration and env-step counters, the
 r1/r2 windows and the RNGs; the envs themselves start fresh episodes (seeded by seed + iteration), so a
 resumed run matches an uninterrupted one in everything but the episodes that were in flight.
+
+Under torchrun every rank runs this loop with its own `num_envs` envs (`distributed.py`): skrl averages the
+gradients, episodes and metrics are pooled over the ranks, and only rank 0 writes the run directory.
 """
 
 from __future__ import annotations
@@ -33,6 +36,7 @@ from bidexhd.algorithms.checkpoint import (
     save_checkpoint,
     set_rng_state,
 )
+from bidexhd.algorithms.distributed import init_distributed
 from bidexhd.algorithms.env_adapters import finite
 from bidexhd.algorithms.interrupts import StopRequest
 from bidexhd.algorithms.run_log import EpisodeStats, RunLog, metric_keys
@@ -74,17 +78,20 @@ def train_teacher(config: TeacherConfig, run_dir: str | Path, *, resume: bool = 
         _check_same_run(config, TeacherConfig.from_dict(checkpoint["config"]))
 
     # ---- set-up: seeds, env of the group's Train tasks, agent ------------------------------------------
-    _seed_everything(config.seed, config.torch_threads)
+    rank = init_distributed(config.device)  # rank 0 of 1 unless started by torchrun
+    _seed_everything(rank.seed(config.seed), config.torch_threads)
     taskset = TaskSet.load(config.taskset)
     tasks = taskset.select(config.group, "train")
     if not tasks:
         raise ValueError(f"group {config.group} has no Train tasks in {config.taskset}")
     env_config = config.env_config()
-    env = BimanualEnv(taskset, config.num_envs, nthread=config.nthread, config=env_config, tasks=tasks,
-                      device=config.device)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    teacher = build_teacher(config, env, log_dir=run_dir, write_interval=config.rollouts)
+    env = BimanualEnv(taskset, config.num_envs, nthread=rank.rollout_threads(config.nthread), config=env_config,
+                      tasks=rank.rank_tasks(tasks, config.num_envs), device=rank.device)
+    if rank.is_main:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    teacher = build_teacher(replace(config, device=rank.device), env, log_dir=run_dir, write_interval=config.rollouts)
     teacher.agent.enable_training_mode(True)  # skrl agents store transitions and update only in training mode
+    rank.pool_scaler_statistics(teacher.modules)
     stats = EpisodeStats(metric_keys(env_config.thresholds), window=max(200, config.num_envs))
     start, env_steps, wall_before = 0, 0, 0.0
     if checkpoint is not None:
@@ -92,10 +99,15 @@ def train_teacher(config: TeacherConfig, run_dir: str | Path, *, resume: bool = 
         stats.load_state_dict(checkpoint["stats"])
         start, env_steps, wall_before = checkpoint["iteration"], checkpoint["env_steps"], checkpoint["wall_s"]
         set_rng_state(checkpoint["rng"])  # last: building the agent above drew from the RNGs
-    (run_dir / "config.json").write_text(json.dumps(
-        {"teacher": config.to_dict(), "env": asdict(env_config), "tasks": [t.task_id for t in tasks],
-         "versions": {"skrl": skrl.__version__, "torch": torch.__version__}}, indent=2, default=list))
-    log = RunLog(run_dir, stats.keys, start=start)
+        if rank.rank:  # the checkpoint holds rank 0's generators: the others must not explore as it does
+            _seed_everything(rank.seed(config.seed) + start, None)
+    log = None
+    if rank.is_main:
+        (run_dir / "config.json").write_text(json.dumps(
+            {"teacher": config.to_dict(), "env": asdict(env_config), "tasks": [t.task_id for t in tasks],
+             "world_size": rank.world_size, "versions": {"skrl": skrl.__version__, "torch": torch.__version__}},
+            indent=2, default=list))
+        log = RunLog(run_dir, stats.keys, start=start)
 
     def save(iteration: int) -> Path:
         return save_checkpoint(checkpoint_path(run_dir, iteration), teacher.modules, config=config.to_dict(),
@@ -104,14 +116,16 @@ def train_teacher(config: TeacherConfig, run_dir: str | Path, *, resume: bool = 
 
     # ---- the loop ----------------------------------------------------------------------------------------
     agent, timesteps = teacher.agent, config.iterations * config.rollouts
-    obs, _ = teacher.env.reset(seed=config.seed + start)
+    obs, _ = teacher.env.reset(seed=rank.seed(config.seed) + start)
     states = teacher.env.state()
     t0, completed, saved, interrupted = time.perf_counter(), start, None, False
-    bar = tqdm(total=config.iterations, initial=start, disable=not show_progress, unit="it", dynamic_ncols=True)
+    steps_per_iteration = config.num_envs * config.rollouts  # per rank
+    bar = tqdm(total=config.iterations, initial=start, disable=not (show_progress and rank.is_main), unit="it",
+               dynamic_ncols=True)
     with StopRequest() as stop:  # Ctrl-C / SIGTERM: finish this iteration, save, return
         try:
             for iteration in range(start, config.iterations):
-                began, env_time, blowups, reward_sum, terms = time.perf_counter(), 0.0, 0, 0.0, {}
+                began, env_time, blowups, reward_sum, terms, finished = time.perf_counter(), 0.0, 0, 0.0, {}, []
                 for step in range(config.rollouts):
                     timestep = iteration * config.rollouts + step
                     agent.pre_interaction(timestep=timestep, timesteps=timesteps)
@@ -127,23 +141,32 @@ def train_teacher(config: TeacherConfig, run_dir: str | Path, *, resume: bool = 
                                                 timestep=timestep, timesteps=timesteps)
                     agent.post_interaction(timestep=timestep, timesteps=timesteps)  # the update, after the last step
                     obs, states = next_obs, next_states
-                    stats.add(info.get("episode"))
+                    if info.get("episode"):
+                        finished.append(info["episode"])
                     blowups += info["blowups"]
                     reward_sum += float(sum(finite(v).mean() for v in info["reward_terms"]["r_total"].values()))
                     _accumulate(terms, info["reward_terms"])
-                completed, env_steps = iteration + 1, env_steps + config.num_envs * config.rollouts
+                for episode in rank.gathered(finished):  # every rank's episodes, so all ranks hold the same stats
+                    stats.add(episode)
+                completed, env_steps = iteration + 1, env_steps + steps_per_iteration * rank.world_size
                 elapsed, means = time.perf_counter() - began, stats.means()
+                # blow-ups and throughputs add up over the ranks, rewards average
+                totals = rank.summed({"blowups": blowups, "env_fps": steps_per_iteration / max(env_time, 1e-9),
+                                      "fps": steps_per_iteration / max(elapsed, 1e-9)})
                 row = {"iteration": completed, "env_steps": env_steps, "wall_s": wall_before + time.perf_counter() - t0,
-                       "episodes": stats.episodes, **means, "mean_reward": reward_sum / config.rollouts,
-                       "blowups": blowups, "env_fps": config.num_envs * config.rollouts / max(env_time, 1e-9),
-                       "fps": config.num_envs * config.rollouts / max(elapsed, 1e-9)}
-                log.row(row, {t: {s: v / config.rollouts for s, v in sides.items()} for t, sides in terms.items()})
+                       "episodes": stats.episodes, **means,
+                       "mean_reward": rank.averaged({"r": reward_sum / config.rollouts})["r"],
+                       "blowups": int(totals["blowups"]), "env_fps": totals["env_fps"], "fps": totals["fps"]}
+                term_means = rank.averaged({t: {s: v / config.rollouts for s, v in sides.items()}
+                                            for t, sides in terms.items()})
+                if log is not None:
+                    log.row(row, term_means)
                 bar.update(1)
                 bar.set_postfix(fps=f"{row['fps']:.0f}", env_fps=f"{row['env_fps']:.0f}", r1=f"{means['r1@0.1']:.3f}",
                                 r2=f"{means['r2@0.1']:.3f}", eps=stats.episodes, refresh=False)
-                if config.checkpoint_interval > 0 and completed % config.checkpoint_interval == 0:
+                if rank.is_main and config.checkpoint_interval > 0 and completed % config.checkpoint_interval == 0:
                     saved = save(completed)
-                if stop.requested:
+                if rank.any_rank(stop.requested):
                     interrupted = True
                     break
         except KeyboardInterrupt:
@@ -152,12 +175,17 @@ def train_teacher(config: TeacherConfig, run_dir: str | Path, *, resume: bool = 
             interrupted = True
         finally:
             bar.close()
-            log.close()
+            if log is not None:
+                log.close()
             env.close()
-    if interrupted:
+    if interrupted and rank.is_main:
         print(f"stopped: checkpoint at iteration {completed}")
-    if saved is None or saved != checkpoint_path(run_dir, completed):
+    if not rank.is_main:
+        saved = checkpoint_path(run_dir, completed)  # rank 0 writes it
+    elif saved is None or saved != checkpoint_path(run_dir, completed):
         saved = save(completed)
+    if not interrupted:  # after an interrupt the ranks may stand at different steps: a barrier could hang
+        rank.barrier()
     return TrainResult(run_dir, saved, completed, env_steps, interrupted, stats.means())
 
 

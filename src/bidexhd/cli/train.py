@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from bidexhd.cli import train_student
 from bidexhd.cli.output import parse_group, print_json
 from bidexhd.cli.tasks import DEFAULT_TASKSET
 
@@ -58,6 +59,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     teacher.add_argument("--no-progress", action="store_true", help="no progress bar")
     teacher.add_argument("--json", action="store_true", help="print the result as JSON")
     teacher.set_defaults(handler=teacher_command)
+    train_student.register(commands)  # `train student` and `train bc`
 
 
 def config_from_args(args: argparse.Namespace):
@@ -76,6 +78,9 @@ def config_from_args(args: argparse.Namespace):
 
 
 def teacher_command(args: argparse.Namespace) -> int:
+    from bidexhd.algorithms.distributed import init_distributed
+
+    rank = init_distributed(args.device)  # under torchrun: the process group, before anything imports skrl
     from bidexhd.algorithms.train_teacher import resume_config, train_teacher
 
     config = config_from_args(args)
@@ -89,6 +94,8 @@ def teacher_command(args: argparse.Namespace) -> int:
             print(f"resuming {out} ({config.algo}, group {config.group}); options other than --iterations and "
                   "--checkpoint-interval come from the checkpoint")
     result = train_teacher(config, out, resume=args.resume, show_progress=not args.no_progress)
+    if not rank.is_main:  # rank 0 reports for the whole run
+        return 130 if result.interrupted else 0
     summary = {"run_dir": str(result.run_dir), "checkpoint": str(result.checkpoint), "iteration": result.iteration,
                "env_steps": result.env_steps, "interrupted": result.interrupted, "metrics": result.metrics}
     if args.json:

@@ -1,0 +1,207 @@
+"""Data-parallel training over torch distributed (`torchrun`): one process per GPU (or CPU slot), each with its
+own envs, one shared set of weights.
+
+skrl does the learning side once `skrl.config.torch` says the run is distributed: it broadcasts rank 0's
+initial policy and value weights, averages gradients over the ranks after every backward pass (before the
+gradient clip) and averages the KL of the adaptive learning rate. This module does the rest: the process
+group, the rank's device and seeds, its share of the tasks, observation statistics pooled over all ranks, the
+run's metrics pooled over all ranks, and a stop that every rank agrees on. Only rank 0 writes the run
+directory, its checkpoints and logs, and shows a progress bar.
+
+skrl 2.1 calls `init_process_group("nccl")` while it is imported whenever WORLD_SIZE > 1, which fails on
+CPU-only machines. `init_distributed` therefore creates the process group itself (gloo on CPU, nccl on CUDA)
+and then imports skrl with WORLD_SIZE hidden, so it must run before anything imports skrl; the CLI calls it
+before it imports a training loop. This module does not import skrl at import time for the same reason.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+import numpy as np
+import torch
+import torch.distributed as dist
+
+T = TypeVar("T")
+
+
+@dataclass(frozen=True)
+class DistributedContext:
+    """Where this process stands in the run; rank 0 of world size 1 for a plain single-process run."""
+
+    rank: int = 0
+    """Global rank (torchrun's RANK), 0 … world_size − 1."""
+    local_rank: int = 0
+    """Rank on this node (LOCAL_RANK): the index of this process's GPU."""
+    world_size: int = 1
+    """Processes in the run (WORLD_SIZE)."""
+    local_world_size: int = 1
+    """Processes on this node (LOCAL_WORLD_SIZE): they share its CPU cores."""
+    device: str = "cpu"
+    """This rank's torch device: cuda:LOCAL_RANK for a CUDA run, else the device asked for."""
+
+    @property
+    def distributed(self) -> bool:
+        return self.world_size > 1
+
+    @property
+    def is_main(self) -> bool:
+        """Rank 0: the one process that writes the run directory and shows progress."""
+        return self.rank == 0
+
+    def seed(self, seed: int) -> int:
+        """The run's seed on rank 0, a seed of its own on every other rank, so the ranks explore differently."""
+        if self.rank == 0:
+            return seed
+        return int(np.random.SeedSequence((seed, self.rank)).generate_state(1)[0])
+
+    def rank_tasks(self, tasks: Sequence[T], num_envs: int) -> list[T]:
+        """The task list rotated so that env i of this rank runs task (rank·num_envs + i) mod M: together the
+        ranks cover the tasks as one process with world_size·num_envs envs would, rather than all repeating
+        the first num_envs."""
+        offset = (self.rank * num_envs) % len(tasks)
+        return [*tasks[offset:], *tasks[:offset]]
+
+    def rollout_threads(self, nthread: int | None) -> int | None:
+        """MuJoCo threads: as asked, or, when unset in a run of several processes per node, this process's
+        share of the node's cores (all of them for each process would oversubscribe the node)."""
+        if nthread is not None or self.local_world_size == 1:
+            return nthread
+        return max(1, (os.cpu_count() or 1) // self.local_world_size)
+
+    # ---- collectives: every rank must call these at the same point, in the same order ----------------------
+    def _collective_device(self) -> torch.device:
+        return torch.device(self.device) if dist.get_backend() == "nccl" else torch.device("cpu")
+
+    def summed(self, values: Mapping[str, Any]) -> dict[str, Any]:
+        """Each number summed over the ranks; values may be numbers or {name: number} one level down."""
+        if not self.distributed:
+            return dict(values)
+        flat = {(k, s): float(x) for k, v in values.items() for s, x in (v.items() if isinstance(v, Mapping)
+                                                                         else [(None, v)])}
+        total = torch.tensor(list(flat.values()), dtype=torch.float64, device=self._collective_device())
+        dist.all_reduce(total)
+        result: dict[str, Any] = {}
+        for (key, sub), value in zip(flat, total.tolist(), strict=True):
+            if sub is None:
+                result[key] = value
+            else:
+                result.setdefault(key, {})[sub] = value
+        return result
+
+    def averaged(self, values: Mapping[str, Any]) -> dict[str, Any]:
+        """Each number's mean over the ranks (same shapes as `summed`)."""
+        if not self.distributed:
+            return dict(values)
+        return {k: ({s: x / self.world_size for s, x in v.items()} if isinstance(v, dict) else v / self.world_size)
+                for k, v in self.summed(values).items()}
+
+    def any_rank(self, flag: bool) -> bool:
+        """True on every rank when it is true on one: a stop request must end the same iteration everywhere, or
+        the others wait forever in the next all-reduce."""
+        return bool(self.summed({"flag": float(flag)})["flag"]) if self.distributed else flag
+
+    def gathered(self, items: list[T]) -> list[T]:
+        """Every rank's items, rank 0's first, on every rank (small picklable objects: finished episodes)."""
+        if not self.distributed:
+            return items
+        everyone: list[list[T] | None] = [None] * self.world_size
+        dist.all_gather_object(everyone, items)
+        return [item for part in everyone for item in part]
+
+    def barrier(self) -> None:
+        if self.distributed:
+            dist.barrier()
+
+    def pool_scaler_statistics(self, modules: Mapping[str, Mapping[str, Any]]) -> None:
+        """Make every skrl RunningStandardScaler among `modules` learn from the batches of all ranks.
+
+        skrl updates a scaler from the local mini-batch only, so the ranks' observation statistics would drift
+        apart and identical weights would see differently scaled inputs. A pre-forward hook turns each training
+        call into an update with the statistics of the union of the ranks' batches (one all-reduce), so the
+        scalers stay identical on all ranks and equal to one scaler that saw every batch."""
+        if not self.distributed:
+            return
+        from skrl.resources.preprocessors.torch import RunningStandardScaler
+
+        for named in modules.values():
+            for module in named.values():
+                if isinstance(module, RunningStandardScaler):
+                    module.register_forward_pre_hook(self._update_scaler_from_all_ranks, with_kwargs=True)
+
+    def _update_scaler_from_all_ranks(self, scaler, args: tuple, kwargs: dict) -> tuple[tuple, dict] | None:
+        x = args[0] if args else kwargs.get("x")
+        if not kwargs.get("train") or x is None:
+            return None
+        with torch.no_grad():
+            sums = moment_sums(x.reshape(-1, x.shape[-1]) if x.dim() == 3 else x).to(self._collective_device())
+            dist.all_reduce(sums)
+            mean, var, count = moments_from_sums(sums.to(scaler.running_mean.device))
+            scaler._parallel_variance(mean, var, count)
+        return args, {**kwargs, "train": False}  # already updated: skrl must not add the local batch again
+
+
+def moment_sums(batch: torch.Tensor) -> torch.Tensor:
+    """[n, Σx, Σx²] of a (n, features) batch in float64, flattened: summing these over batches and handing the
+    total to `moments_from_sums` gives the mean and variance of the batches put together."""
+    x = batch.double()
+    return torch.cat([torch.tensor([x.shape[0]], dtype=torch.float64, device=x.device), x.sum(0), (x * x).sum(0)])
+
+
+def moments_from_sums(sums: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, int]:
+    """Mean, unbiased variance (as torch.var, which skrl's scaler uses) and count from summed `moment_sums`."""
+    count, rest = sums[0], sums[1:]
+    total, squares = rest.chunk(2)
+    mean = total / count
+    var = (squares - count * mean * mean).clamp(min=0.0) / (count - 1).clamp(min=1.0)
+    return mean, var, int(count.item())
+
+
+def init_distributed(device: str = "cpu") -> DistributedContext:
+    """This process's place in the run from torchrun's variables, with the process group set up (gloo for CPU,
+    nccl for CUDA) and skrl told. Idempotent; a plain single-process run gets rank 0 of 1 and `device`.
+
+    Call it before anything imports skrl (see the module docstring)."""
+    world_size = int(os.environ.get("WORLD_SIZE", "1"))
+    if world_size <= 1:
+        return DistributedContext(device=device)
+    rank, local_rank = int(os.environ.get("RANK", "0")), int(os.environ.get("LOCAL_RANK", "0"))
+    local_world_size = int(os.environ.get("LOCAL_WORLD_SIZE", str(world_size)))
+    wanted = torch.device(device)
+    backend = "nccl" if wanted.type == "cuda" else "gloo"
+    if wanted.type == "cuda":
+        if not torch.cuda.is_available() or torch.cuda.device_count() <= local_rank:
+            raise RuntimeError(f"--device {device}: local rank {local_rank} needs GPU {local_rank}, but "
+                               f"{torch.cuda.device_count()} GPU(s) are visible; start fewer processes per node")
+        device = f"cuda:{local_rank}"  # one GPU per process, whatever index was asked for
+        torch.cuda.set_device(local_rank)
+    if not dist.is_initialized():
+        dist.init_process_group(backend, rank=rank, world_size=world_size)
+    elif dist.get_backend() != backend:
+        raise RuntimeError(f"--device {device} needs the {backend} backend, but the process group already uses "
+                           f"{dist.get_backend()} (skrl initialises nccl when it is imported first)")
+    _tell_skrl(rank, local_rank, world_size, device)
+    return DistributedContext(rank, local_rank, world_size, local_world_size, device)
+
+
+def _tell_skrl(rank: int, local_rank: int, world_size: int, device: str) -> None:
+    saved = os.environ["WORLD_SIZE"]
+    if "skrl" not in sys.modules:  # import it with the run hidden, or it calls init_process_group("nccl") again
+        os.environ["WORLD_SIZE"] = "1"
+    try:
+        import skrl
+    finally:
+        os.environ["WORLD_SIZE"] = saved
+
+    # skrl 2.1 reads these once, from the environment, and offers no setter; its agents read only the properties
+    torch_config = skrl.config.torch
+    if not all(hasattr(torch_config, name) for name in ("_rank", "_local_rank", "_world_size", "_is_distributed")):
+        raise RuntimeError(f"skrl {skrl.__version__}: skrl.config.torch has no _rank/_world_size; "
+                           "bidexhd's distributed set-up supports skrl 2.1")
+    torch_config._rank, torch_config._local_rank, torch_config._world_size = rank, local_rank, world_size
+    torch_config._is_distributed = True
+    torch_config.device = device

@@ -1,0 +1,130 @@
+"""Data-parallel training: two gloo ranks on CPU average their gradients and end with the same weights; rank 0
+alone writes the run. Plus the rank arithmetic (seeds, task shares, threads, pooled statistics) in-process."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import socket
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from bidexhd.algorithms.checkpoint import latest_checkpoint
+from bidexhd.algorithms.distributed import DistributedContext, init_distributed, moment_sums, moments_from_sums
+from test_train_teacher import tiny_config
+
+WORKER = Path(__file__).with_name("distributed_worker.py")
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+@pytest.mark.slow
+def test_two_gloo_ranks_average_gradients_and_end_with_identical_weights(tmp_path):
+    # no gradient clip: the step must apply the all-reduced gradient itself, not a rescaled one
+    config = tiny_config(algo="ippo", grad_norm_clip=0.0)
+    (tmp_path / "config.json").write_text(config.to_json())
+    run_dir, out = tmp_path / "run", tmp_path / "out"
+    out.mkdir()
+    command = [sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2", "--master-addr", "127.0.0.1",
+               "--master-port", str(free_port()), str(WORKER), str(tmp_path / "config.json"), str(run_dir), str(out)]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=300, env={**os.environ,
+                                                                                    "OMP_NUM_THREADS": "1"})
+    assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
+    ranks = [torch.load(out / f"rank{r}.pt", weights_only=True) for r in (0, 1)]
+    assert [r["world_size"] for r in ranks] == [2, 2]
+
+    # (b) every all-reduce returns the mean of the two ranks' local gradients, and the ranks' data differ
+    first, second = (r["reductions"] for r in ranks)
+    # 2 iterations × 2 epochs × 2 mini-batches × 2 hands × (policy, value)
+    assert len(first) == len(second) == 2 * 2 * 2 * 2 * 2
+    for a, b in zip(first, second, strict=True):
+        for local_a, local_b, reduced_a, reduced_b in zip(a["local"], b["local"], a["reduced"], b["reduced"],
+                                                          strict=True):
+            assert torch.equal(reduced_a, reduced_b)
+            torch.testing.assert_close(reduced_a, (local_a + local_b) / 2, rtol=1e-5, atol=1e-7)
+    assert any(not torch.allclose(x, y) for a, b in zip(first, second, strict=True)
+               for x, y in zip(a["local"], b["local"], strict=True))
+    # ... and each optimiser step applied exactly those gradients (2 iterations × 2 epochs × 2 batches × 2 hands)
+    for r in ranks:
+        assert len(r["applied"]) == 16 and all(r["applied"])
+
+    # (a) identical weights, optimiser moments and observation statistics on both ranks, as rank 0 saved them
+    saved = torch.load(latest_checkpoint(run_dir), weights_only=True)["modules"]
+    for uid in ("left", "right"):
+        for name in ("policy", "value", "observation_preprocessor"):
+            for key, value in ranks[0]["modules"][uid][name].items():
+                assert torch.equal(value, ranks[1]["modules"][uid][name][key]), (uid, name, key)
+                assert torch.equal(value, saved[uid][name][key]), (uid, name, key)
+        moments = [r["modules"][uid]["optimizer"]["state"] for r in ranks]
+        assert moments[0] and all(torch.equal(v, moments[1][i][k]) for i, m in moments[0].items() for k, v in m.items())
+        # the scaler saw both ranks' batches: 1 + 2 updates × 2 mini-batches × 2 ranks × 8 samples
+        assert ranks[0]["modules"][uid]["observation_preprocessor"]["current_count"] == 1 + 2 * 2 * 2 * 8
+
+    # (c) rank 0 alone wrote checkpoints and metrics; the metrics count both ranks' steps and episodes
+    assert ranks[0]["saves"] == ["iter_0000001.pt", "iter_0000002.pt"] and ranks[1]["saves"] == []
+    assert sorted(p.name for p in (run_dir / "checkpoints").iterdir()) == ["iter_0000001.pt", "iter_0000002.pt"]
+    with (run_dir / "metrics.csv").open() as f:
+        rows = list(csv.DictReader(f))
+    # 12-step episodes in 16 steps: each of the 2 × 2 envs has finished one by the end
+    assert [(r["iteration"], r["env_steps"], r["episodes"]) for r in rows] == [("1", "32", "0"), ("2", "64", "4")]
+    assert json.loads((run_dir / "config.json").read_text())["world_size"] == 2
+
+
+def test_rank_seeds_differ_and_rank_zero_keeps_the_run_seed():
+    ranks = [DistributedContext(rank=r, world_size=3) for r in range(3)]
+    seeds = [rank.seed(7) for rank in ranks]
+    assert seeds[0] == 7 and len(set(seeds)) == 3
+    assert seeds == [rank.seed(7) for rank in ranks] and ranks[1].seed(8) != seeds[1]
+
+
+def test_ranks_share_the_tasks_as_one_process_with_all_their_envs_would():
+    tasks, num_envs, world = list("abcde"), 2, 3
+    per_rank = [DistributedContext(rank=r, world_size=world).rank_tasks(tasks, num_envs) for r in range(world)]
+    # env i of a rank runs its list's task i mod M, like BimanualEnv
+    covered = [rank_tasks[i % len(tasks)] for rank_tasks in per_rank for i in range(num_envs)]
+    assert covered == [tasks[i % len(tasks)] for i in range(world * num_envs)]
+    assert all(sorted(t) == tasks for t in per_rank)
+
+
+def test_rollout_threads_split_the_node_only_when_unset():
+    cores = os.cpu_count() or 1
+    assert DistributedContext(world_size=4, local_world_size=2).rollout_threads(None) == max(1, cores // 2)
+    assert DistributedContext(world_size=4, local_world_size=2).rollout_threads(3) == 3
+    assert DistributedContext().rollout_threads(None) is None
+
+
+def test_pooled_moments_equal_those_of_the_batches_put_together():
+    generator = torch.Generator().manual_seed(0)
+    batches = [torch.randn(n, 5, generator=generator) * 3 + 1 for n in (7, 12)]
+    mean, var, count = moments_from_sums(sum(moment_sums(b) for b in batches))
+    together = torch.cat(batches).double()
+    assert count == 19
+    torch.testing.assert_close(mean, together.mean(0))
+    torch.testing.assert_close(var, together.var(0))
+
+
+def test_a_single_process_run_is_rank_zero_of_one_and_its_collectives_are_identities(monkeypatch):
+    monkeypatch.delenv("WORLD_SIZE", raising=False)
+    rank = init_distributed("cpu")
+    assert (rank.rank, rank.world_size, rank.device, rank.is_main, rank.distributed) == (0, 1, "cpu", True, False)
+    values = {"fps": 10.0, "terms": {"left": 1.0}}
+    assert rank.summed(values) == rank.averaged(values) == values
+    assert rank.gathered([1, 2]) == [1, 2] and rank.any_rank(True) and not rank.any_rank(False)
+
+
+def test_a_cuda_run_needs_a_gpu_per_local_rank(monkeypatch):
+    monkeypatch.setenv("WORLD_SIZE", "2")
+    monkeypatch.setenv("RANK", "1")
+    monkeypatch.setenv("LOCAL_RANK", str(torch.cuda.device_count()))  # one past the last visible GPU
+    with pytest.raises(RuntimeError, match="needs GPU"):
+        init_distributed("cuda")
+    assert not torch.distributed.is_initialized()
