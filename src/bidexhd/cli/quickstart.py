@@ -1,42 +1,75 @@
-"""`bidexhd quickstart`: the main job on the default benchmark. Today: construct the task set from the real
-GRAB motions, then retarget and replay every task to mark the infeasible ones; training, distillation and
-the report join as those stages land."""
+"""`bidexhd quickstart`: the whole pipeline on one group of the default benchmark — tasks from the real GRAB
+motions, replay validation, an IPPO teacher, a DAgger student, evaluation of both, the report — sized by
+`--budget` (small: about 20 minutes on 2 CPU cores). Running it again resumes where it stopped."""
 
 from __future__ import annotations
 
 import argparse
 import time
+from dataclasses import replace
 from pathlib import Path
 
-from bidexhd.assets.registry import AssetRegistry
-from bidexhd.cli.tasks import print_summary
-from bidexhd.datasets.sources import SourceOptions, load_source
-from bidexhd.tasks.builder import build_taskset
+from bidexhd.reproduce.plan import Stage
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    quickstart = subparsers.add_parser("quickstart", help="run the pipeline on the default benchmark")
+    quickstart = subparsers.add_parser("quickstart", help="run the whole pipeline on a small part of the benchmark",
+                                       description=__doc__)
     quickstart.add_argument("--out", default="runs/quickstart", help="output folder")
     quickstart.add_argument("--benchmark", default="grab_default", help="benchmark name or JSON path")
+    quickstart.add_argument("--budget", choices=("small", "tiny"), default="small",
+                            help="small: ~20 min on 2 cores; tiny: seconds, a smoke test whose numbers mean nothing")
+    quickstart.add_argument("--no-progress", action="store_true", help="no progress bars")
     quickstart.set_defaults(handler=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from bidexhd.sim.replay import ReplayConfig, mark_tasks, validate_taskset, write_reports
+    from bidexhd.reproduce.plan import check_same_config, run_plan
+    from bidexhd.reproduce.quickstart import BUDGETS, quickstart_config, quickstart_stages
+    from bidexhd.reproduce.runners import RUNNERS
 
-    out = Path(args.out)
-    registry = AssetRegistry()
-    start = time.perf_counter()
-    print(f"[1/2] task construction: benchmark '{args.benchmark}' (real GRAB motions)")
-    name, demos, failures = load_source("benchmark", SourceOptions(benchmark=args.benchmark), registry)
-    taskset = build_taskset(demos, name, registry, rejected=failures)
-    print_summary(taskset)
-    print("\n[2/2] retargeting and replay validation (floating wrists)")
-    config = ReplayConfig()
-    reports = validate_taskset(taskset, config=config)
-    mark_tasks(taskset, reports)
-    report_paths = write_reports(reports, out, "tasks", config)
-    path = taskset.save(out / "tasks.npz")
-    print(f"{sum(r.valid for r in reports)} of {len(reports)} tasks pass replay validation; report: {report_paths[1]}")
-    print(f"\ntask set: {path}\nquickstart finished in {time.perf_counter() - start:.1f} s")
+    out, budget, start = Path(args.out), BUDGETS[args.budget], time.perf_counter()
+    stages = quickstart_stages(budget, out, args.benchmark)
+    check_same_config(out, quickstart_config(budget, out / "tasks.npz"))
+    runners = {**RUNNERS, "tasks": build_tasks_stage, "validate": validate_stage}
+    if not run_plan(stages, out, runners, show_progress=not args.no_progress):
+        return 130
+    print(f"\nquickstart finished in {time.perf_counter() - start:.1f} s\nreport: {stages[-1].run_dir / 'report.html'}")
     return 0
+
+
+def build_tasks_stage(stage: Stage, show_progress: bool) -> bool:
+    """The benchmark's task set (real GRAB motions); with `pairs`, only that group from its first pairs."""
+    from bidexhd.assets.registry import AssetRegistry
+    from bidexhd.cli.tasks import print_summary
+    from bidexhd.datasets.benchmark import build_demonstrations, load_benchmark
+    from bidexhd.tasks.builder import build_taskset
+    from bidexhd.tasks.config import TaskBuildConfig
+
+    registry, settings = AssetRegistry(), stage.settings
+    definition, config = load_benchmark(settings["benchmark"]), None
+    if settings["pairs"] is not None:
+        group = tuple(settings["group"])
+        kept = tuple(replace(g, pairs=g.pairs[: settings["pairs"]]) for g in definition.groups if g.key == group)
+        definition = replace(definition, groups=kept)
+        # a handful of pairs: half of them Train, so the other half can test
+        config = TaskBuildConfig(groups=[group], min_group_size_for_test=settings["pairs"], train_fraction=0.5)
+    demos, failures = build_demonstrations(definition, registry, show_progress)
+    taskset = build_taskset(demos, definition.name, registry, config, rejected=failures, show_progress=show_progress)
+    print_summary(taskset)
+    taskset.save(stage.run_dir / "tasks.npz")
+    return True
+
+
+def validate_stage(stage: Stage, show_progress: bool) -> bool:
+    """Retarget and replay every task (floating wrists); infeasible tasks are marked invalid in the task set."""
+    from bidexhd.sim.replay import ReplayConfig, mark_tasks, validate_taskset, write_reports
+    from bidexhd.tasks.taskset import TaskSet
+
+    taskset, config = TaskSet.load(stage.settings["taskset"]), ReplayConfig()
+    reports = validate_taskset(taskset, config=config, show_progress=show_progress)
+    mark_tasks(taskset, reports)
+    paths = write_reports(reports, stage.run_dir, "tasks", config)
+    taskset.save(stage.settings["taskset"])
+    print(f"{sum(r.valid for r in reports)} of {len(reports)} tasks pass replay validation; report: {paths[1]}")
+    return True

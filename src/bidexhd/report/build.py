@@ -1,0 +1,148 @@
+"""Assemble a report from run directories: tables, learning curves, rollouts; write report.md and report.html.
+
+Layout of the report folder: report.md (links figures/*.png and media/*.gif), report.html (the same, with
+every image embedded, so it is one self-contained file), figures/, media/.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from bidexhd.report import tables
+from bidexhd.report.curves import plot_curves
+from bidexhd.report.document import Document, Image, Section
+from bidexhd.report.html import to_html
+from bidexhd.report.markdown import to_markdown
+from bidexhd.report.runs import Run, load_runs
+from bidexhd.utils.progress import progress
+
+
+@dataclass(kw_only=True)
+class ReportOptions:
+    title: str = "BiDexHD results"
+    """Page title."""
+    budget: str | None = None
+    """A sentence stating the compute budget the runs had (the quickstart states its own); shown first."""
+    rollouts: int = 3
+    """Tasks to render a rollout GIF of (of the first Table 1 teacher with a checkpoint); 0: none."""
+    show_progress: bool = True
+    """Progress bar over the report's stages."""
+
+
+@dataclass(frozen=True)
+class ReportFiles:
+    markdown: Path
+    html: Path
+    document: Document
+
+
+def build_report(paths: Sequence[str | Path], out_dir: str | Path, options: ReportOptions | None = None) -> ReportFiles:
+    options = options or ReportOptions()
+    out_dir = Path(out_dir)
+    runs = load_runs(list(paths))
+    evals = tables.evaluations(runs)
+    document = Document(options.title, out_dir)
+    steps = [("summary", lambda: _summary(runs, options)), ("tables", lambda: _tables(evals)),
+             ("learning curves", lambda: _curves(runs, out_dir)),
+             ("rollouts", lambda: _rollouts(runs, out_dir, options.rollouts))]
+    for _, make in progress(steps, "report", options.show_progress):
+        document.sections += make()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    markdown, html = out_dir / "report.md", out_dir / "report.html"
+    markdown.write_text(to_markdown(document))
+    html.write_text(to_html(document))
+    return ReportFiles(markdown, html, document)
+
+
+def _summary(runs: list[Run], options: ReportOptions) -> list[Section]:
+    paragraphs = [options.budget] if options.budget else []
+    paragraphs.append("Numbers are what these runs reached; rows and columns without a run say so and are never "
+                      "filled in. r1: stage-1 success rate; r2: stage-2 tracking rate (paper §5.1).")
+    others = tables.unmatched(tables.evaluations(runs))
+    if others:
+        paragraphs.append("Evaluations outside Table 1's rows (reported per run below only): "
+                          + ", ".join(e.path.as_posix() for e in others) + ".")
+    missing = [r.name for r in runs if r.evaluation is None]
+    if missing:
+        paragraphs.append("Runs without an evaluation.json (learning curves only; run `bidexhd evaluate "
+                          "--checkpoint RUN_DIR`): " + ", ".join(missing) + ".")
+    rows = [[r.name, r.policy, _variant(r), _scope(r), _number(r.evaluation.iteration if r.evaluation else None),
+             _number(r.env_steps if r.env_steps is not None else (r.evaluation.env_steps if r.evaluation else None)),
+             f"{r.wall_s / 60:.1f}" if r.wall_s is not None else "--",
+             str(r.config.get(r.policy, {}).get("num_envs", "--")),
+             str(r.evaluation.episodes_per_task) if r.evaluation else "not evaluated"] for r in runs]
+    table = tables.Table("runs", "Runs in this report", "Iteration and env steps of the evaluated checkpoint "
+                         "(env steps summed over envs); wall-clock from the run's metrics.csv.",
+                         ["Run", "Policy", "Variant", "Group / category", "Iteration", "Env steps", "Wall (min)",
+                          "Envs", "Eval episodes / task"], rows)
+    return [Section("Summary", paragraphs, [table])]
+
+
+def _variant(run: Run) -> str:
+    e = run.evaluation
+    if e is None:
+        return "--"
+    if e.policy == "teacher":
+        return f"{e.algo} / {e.ablation}"
+    return f"{e.algo}, K = {e.k_future}, teachers: {e.teacher_algo}" if e.policy == "student" else e.algo
+
+
+def _scope(run: Run) -> str:
+    e = run.evaluation
+    if e is None:
+        return "--"
+    return f"({', '.join(e.groups[0])})" if e.policy == "teacher" else f"{e.category}: {len(e.groups)} group(s)"
+
+
+def _number(value: int | None) -> str:
+    return "--" if value is None else f"{value:,}"
+
+
+def _tables(evals: list) -> list[Section]:
+    return [Section("Table 1", [], [tables.table1(evals)]),
+            Section("Teachers per sub-task (appendix C.1)", [], tables.subtask_tables(evals)),
+            Section("Students per category (appendix C.2)", [], tables.category_tables(evals)),
+            Section("ε sensitivity and K future steps", [], [tables.epsilon_table(evals), tables.k_table(evals)])]
+
+
+def _curves(runs: list[Run], out_dir: Path) -> list[Section]:
+    """One figure per teacher group and one per student/BC category."""
+    by_figure: dict[str, list[Run]] = {}
+    for run in runs:
+        if not run.metrics.get("env_steps"):
+            continue
+        e = run.evaluation
+        scope = (f"teachers ({', '.join(e.groups[0])})" if e and e.policy == "teacher" else
+                 f"students and BC, {e.category}" if e else f"{run.policy} runs without evaluation")
+        by_figure.setdefault(scope, []).append(run)
+    images = []
+    for index, (scope, members) in enumerate(sorted(by_figure.items())):
+        path = plot_curves([(r.name, r.metrics) for r in members], out_dir / "figures" / f"curves_{index}.png",
+                           title=scope)
+        images.append(Image(path, f"Learning curves, {scope}: moving averages over finished training episodes."))
+    return [Section("Learning curves", [] if images else ["No run has metrics.csv rows."], images=images)]
+
+
+def _rollouts(runs: list[Run], out_dir: Path, count: int) -> list[Section]:
+    if count <= 0:
+        return []
+    candidates = [r for spec in tables.TEACHER_ROWS for r in runs
+                  if r.evaluation and spec.matches(r.evaluation) and (r.path / "checkpoints").is_dir()]
+    if not candidates:
+        return [Section("Rollouts", ["No teacher run directory with checkpoints was given: nothing to render."])]
+    from bidexhd.report.media import teacher_rollouts
+
+    run = candidates[0]
+    try:
+        rollouts = teacher_rollouts(run.path, out_dir / "media", count=count)
+    except Exception as error:  # rendering needs EGL; the report is still useful without videos, so say why
+        print(f"warning: rollouts not rendered: {error}")
+        return [Section("Rollouts", [f"Rollouts of {run.name} could not be rendered: {error}"])]
+    images = [Image(r.path, f"{run.name} on {r.task_id} ({tables.SPLIT_NAMES[r.split]}), mean actions, "
+                            f"{r.steps} control steps; this episode: "
+                            + (", ".join(f"{k} = {v:.2f}" for k, v in r.metrics.items() if k.endswith("@0.1"))
+                               or "not finished within the rendered steps")) for r in rollouts]
+    return [Section("Rollouts", [f"Teacher {run.name} (its latest checkpoint), deterministic mean actions."],
+                    images=images)]

@@ -1,0 +1,39 @@
+"""What a report holds, independent of its format: text, tables, figures and rollouts (Markdown and HTML render it)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from bidexhd.report.tables import Table
+
+
+@dataclass(frozen=True)
+class Image:
+    path: Path
+    """The file, inside the report folder (PNG or GIF)."""
+    caption: str
+
+
+@dataclass
+class Section:
+    title: str
+    paragraphs: list[str] = field(default_factory=list)
+    tables: list[Table] = field(default_factory=list)
+    images: list[Image] = field(default_factory=list)
+
+
+@dataclass
+class Document:
+    title: str
+    root: Path
+    """The report folder; image paths are written relative to it."""
+    sections: list[Section] = field(default_factory=list)
+
+    @property
+    def tables(self) -> list[Table]:
+        return [t for s in self.sections for t in s.tables]
+
+    @property
+    def images(self) -> list[Image]:
+        return [i for s in self.sections for i in s.images]

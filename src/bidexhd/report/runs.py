@@ -1,0 +1,185 @@
+"""Run directories and evaluation JSONs read into typed records for the report.
+
+A report input is a run directory (its `config.json`, `metrics.csv` and, once `bidexhd evaluate` has run,
+`evaluation.json`) or an evaluation JSON file on its own. Malformed files raise `ReportInputError` naming
+the file and the field.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from bidexhd.tasks.taskset import SPLITS
+
+Group = tuple[str, str, str]
+POLICIES = ("teacher", "student", "bc")
+EVALUATION_FILE = "evaluation.json"
+
+
+class ReportInputError(ValueError):
+    """A run directory or evaluation file the report cannot read."""
+
+
+@dataclass(frozen=True)
+class TaskResult:
+    task_id: str
+    group: Group
+    metrics: dict[str, float]
+    """{"r1@0.1": share of episodes, ...}: the evaluation's per-task means."""
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """One `bidexhd evaluate` result (schema_version 1)."""
+
+    path: Path
+    policy: str
+    algo: str
+    ablation: str
+    """Teachers' reward ablation; "none" for students and BC."""
+    teacher_algo: str | None
+    """Students: the algorithm of the teachers they distilled (ippo | ppo)."""
+    k_future: int | None
+    category: str | None
+    groups: tuple[Group, ...]
+    thresholds: tuple[float, ...]
+    iteration: int
+    env_steps: int
+    episodes_per_task: int
+    splits: dict[str, list[TaskResult]]
+    """{split: per-task results}; an empty list where the evaluated groups have no task of that split."""
+
+    def tasks(self, split: str, group: Group) -> list[TaskResult]:
+        return [t for t in self.splits[split] if t.group == group]
+
+
+@dataclass
+class Run:
+    """One training run as the report sees it."""
+
+    path: Path
+    name: str
+    policy: str
+    config: dict[str, Any] = field(default_factory=dict)
+    metrics: dict[str, list[float]] = field(default_factory=dict)
+    """metrics.csv by column (NaN where a cell is empty); {} without a metrics.csv."""
+    evaluation: Evaluation | None = None
+
+    @property
+    def wall_s(self) -> float | None:
+        return self.metrics["wall_s"][-1] if self.metrics.get("wall_s") else None
+
+    @property
+    def env_steps(self) -> int | None:
+        return int(self.metrics["env_steps"][-1]) if self.metrics.get("env_steps") else None
+
+
+def load_runs(paths: list[str | Path]) -> list[Run]:
+    if not paths:
+        raise ReportInputError("no run directories or evaluation files given")
+    return [load_run(p) for p in paths]
+
+
+def load_run(path: str | Path) -> Run:
+    path = Path(path)
+    if path.is_file():
+        evaluation = read_evaluation(path)
+        return Run(path, path.stem, evaluation.policy, evaluation=evaluation)
+    if not path.is_dir():
+        raise ReportInputError(f"{path}: no such run directory or evaluation file")
+    config_path = path / "config.json"
+    config = _read_json(config_path) if config_path.exists() else {}
+    evaluation_path = path / EVALUATION_FILE
+    evaluation = read_evaluation(evaluation_path) if evaluation_path.exists() else None
+    metrics = read_metrics(path / "metrics.csv") if (path / "metrics.csv").exists() else {}
+    if not config and evaluation is None and not metrics:
+        raise ReportInputError(f"{path}: neither config.json, metrics.csv nor {EVALUATION_FILE} (not a run directory)")
+    policy = evaluation.policy if evaluation else next((p for p in POLICIES if p in config), "teacher")
+    return Run(path, path.name, policy, config, metrics, evaluation)
+
+
+def read_metrics(path: Path) -> dict[str, list[float]]:
+    """metrics.csv by column; empty cells (no finished episode yet) are NaN."""
+    with path.open(newline="") as f:
+        rows = list(csv.DictReader(f))
+    columns: dict[str, list[float]] = {key: [] for key in (rows[0] if rows else {})}
+    for line, row in enumerate(rows, start=2):
+        for key, text in row.items():
+            try:
+                columns[key].append(float(text) if text else math.nan)
+            except (TypeError, ValueError):
+                raise ReportInputError(f"{path}: line {line}, column '{key}': {text!r} is not a number") from None
+    return columns
+
+
+def read_evaluation(path: Path) -> Evaluation:
+    data = _read_json(path)
+    get = _Fields(data, path)
+    if get("schema_version", int) != 1:
+        raise ReportInputError(f"{path}: field 'schema_version': {data['schema_version']} is not 1")
+    policy = data.get("policy", "teacher")  # files written before students existed are teachers'
+    if policy not in POLICIES:
+        raise ReportInputError(f"{path}: field 'policy': {policy!r} is not one of {', '.join(POLICIES)}")
+    if policy == "teacher":
+        groups = (_group(get("group", list), path, "group"),)
+    else:
+        groups = tuple(_group(g, path, f"groups[{i}]") for i, g in enumerate(get("groups", list)))
+    split_entries = _Fields(get("splits", dict), path, "splits")
+    splits = {}
+    for split in SPLITS:
+        rows = split_entries(split, dict).get("tasks", [])
+        splits[split] = [_task(row, path, f"splits.{split}.tasks[{i}]", groups) for i, row in enumerate(rows)]
+    return Evaluation(
+        path=path, policy=policy, algo=get("algo", str), ablation=data.get("ablation", "none"),
+        teacher_algo=data.get("teacher_algo"), k_future=data.get("k_future"),
+        category=data.get("category", groups[0][0] if groups else None), groups=groups,
+        thresholds=tuple(float(t) for t in get("thresholds", list)), iteration=int(data.get("iteration", 0)),
+        env_steps=int(data.get("env_steps", 0)), episodes_per_task=int(data.get("episodes_per_task", 0)),
+        splits=splits)
+
+
+class _Fields:
+    """data[key] with a type check; errors name the file and the dotted field."""
+
+    def __init__(self, data: Any, path: Path, prefix: str = ""):
+        self.data, self.path, self.prefix = data, path, prefix
+
+    def __call__(self, key: str, kind: type) -> Any:
+        name = f"{self.prefix}.{key}" if self.prefix else key
+        if not isinstance(self.data, dict) or key not in self.data:
+            raise ReportInputError(f"{self.path}: missing field '{name}'")
+        value = self.data[key]
+        if not isinstance(value, kind) or (kind is int and isinstance(value, bool)):
+            raise ReportInputError(f"{self.path}: field '{name}' should be {kind.__name__}, not {value!r}")
+        return value
+
+
+def _task(row: Any, path: Path, name: str, groups: tuple[Group, ...]) -> TaskResult:
+    get = _Fields(row, path, name)
+    group = _group(row["group"], path, f"{name}.group") if isinstance(row, dict) and "group" in row else None
+    if group is None:
+        if len(groups) != 1:  # a student's rows must say which of its groups they belong to
+            raise ReportInputError(f"{path}: missing field '{name}.group'")
+        group = groups[0]
+    metrics = {k: float(v) for k, v in row.items() if "@" in k and isinstance(v, int | float)}
+    if not metrics:
+        raise ReportInputError(f"{path}: field '{name}' has no r1@/r2@ metrics")
+    return TaskResult(get("task_id", str), group, metrics)
+
+
+def _group(value: Any, path: Path, name: str) -> Group:
+    if not isinstance(value, list | tuple) or len(value) != 3 or not all(isinstance(v, str) for v in value):
+        raise ReportInputError(f"{path}: field '{name}' should be [verb, tool, object], not {value!r}")
+    return value[0], value[1], value[2]
+
+
+def _read_json(path: Path) -> Any:
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as error:
+        raise ReportInputError(f"{path}: not valid JSON ({error})") from None

@@ -1,0 +1,70 @@
+"""The quickstart: the whole pipeline on one sub-task group of the default benchmark, sized by a budget.
+
+Stages: build the task set from the GRAB motions, retarget and replay every task to mark infeasible ones,
+train an IPPO teacher on one group, distil a K = 5 student for that group's category restricted to that
+teacher, evaluate both, write the report. It is the reproduction plan (bidexhd.reproduce.plan) with two
+stages in front, so it resumes the same way.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+from bidexhd.reproduce.config import Group, ReproduceConfig
+from bidexhd.reproduce.plan import Stage, build_plan
+
+
+@dataclass(frozen=True, kw_only=True)
+class QuickstartBudget:
+    name: str
+    group: Group = ("lift", "utensil", "shape")
+    """The group taught and distilled: short reference clips (21–42 frames) and all three splits."""
+    pairs: int | None = None
+    """Build only the group, from its first `pairs` benchmark pairs (None: the whole benchmark, every group)."""
+    teacher_iterations: int
+    teacher_envs: int
+    teacher_net: tuple[int, ...]
+    student_iterations: int
+    student_envs: int
+    student_net: tuple[int, ...]
+    eval_episodes: int
+    episode_length: int | None = None
+    """EnvConfig.episode_length override (None: the default 300 control steps)."""
+    rollouts: int = 3
+
+
+BUDGETS = {
+    # sized on the 2-core development machine (README, "Quick start"): about 20 minutes in all
+    "small": QuickstartBudget(name="small", teacher_iterations=800, teacher_envs=64, teacher_net=(256, 256, 128),
+                              student_iterations=120, student_envs=32, student_net=(256, 256), eval_episodes=2),
+    # seconds: for the end-to-end test; its numbers mean nothing
+    "tiny": QuickstartBudget(name="tiny", group=("pour", "vessel", "vessel"), pairs=4, teacher_iterations=2,
+                             teacher_envs=2, teacher_net=(16, 16), student_iterations=1, student_envs=2,
+                             student_net=(16, 16), eval_episodes=1, episode_length=12, rollouts=1),
+}
+
+
+def quickstart_config(budget: QuickstartBudget, taskset: str | Path) -> ReproduceConfig:
+    return ReproduceConfig(
+        name=f"quickstart-{budget.name}", taskset=str(taskset), groups=(budget.group,),
+        teacher_rows=(("ippo", "none"),), teacher_num_envs=budget.teacher_envs,
+        teacher_iterations=budget.teacher_iterations, teacher_net=budget.teacher_net,
+        teacher_checkpoint_interval=max(1, budget.teacher_iterations // 4), student_teacher_algos=("ippo",),
+        k_values=(5,), student_num_envs=budget.student_envs, student_iterations=budget.student_iterations,
+        student_net=budget.student_net, student_checkpoint_interval=max(1, budget.student_iterations // 4), bc=False,
+        eval_episodes=budget.eval_episodes, rollouts=budget.rollouts,
+        env_overrides={"episode_length": budget.episode_length} if budget.episode_length else {})
+
+
+def quickstart_stages(budget: QuickstartBudget, out: str | Path, benchmark: str = "grab_default") -> list[Stage]:
+    out = Path(out)
+    taskset = out / "tasks.npz"
+    config = quickstart_config(budget, taskset)
+    stages = [Stage("tasks", "tasks", out, {"benchmark": benchmark, "group": budget.group, "pairs": budget.pairs}),
+              Stage("validate", "validate", out, {"taskset": str(taskset)})]
+    plan = build_plan(config, out, groups=(budget.group,))
+    report = plan[-1]
+    budget_text = (f"Quickstart budget '{budget.name}': " + report.settings["budget"].split(": ", 1)[1]
+                   + " On 2 CPU cores this is a smoke run of the pipeline: expect small r1 and r2.")
+    return [*stages, *plan[:-1], replace(report, settings={**report.settings, "budget": budget_text})]

@@ -1,0 +1,69 @@
+"""What each kind of plan stage runs: the teacher, student and BC trainers, evaluation, the report.
+
+Training stages always pass resume=True: a run directory without checkpoints starts fresh, one with
+checkpoints (an interrupted stage) continues from its latest. Student and BC configs are built from the
+stage's values by the trainers' own config classes (imported when a stage runs), keeping the fields they have.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import json
+import os
+from pathlib import Path
+
+from bidexhd.reproduce.plan import Runner, Stage
+
+
+def train_teacher_stage(stage: Stage, show_progress: bool) -> bool:
+    from bidexhd.algorithms.teacher_config import TeacherConfig
+    from bidexhd.algorithms.train_teacher import train_teacher
+
+    result = train_teacher(TeacherConfig(**stage.settings), stage.run_dir, resume=True, show_progress=show_progress)
+    return not result.interrupted
+
+
+def _contract_stage(config_module: str, config_class: str, train_module: str, train_function: str) -> Runner:
+    def run(stage: Stage, show_progress: bool) -> bool:
+        config_type = getattr(importlib.import_module(config_module), config_class)
+        train = getattr(importlib.import_module(train_module), train_function)
+        names = {f.name for f in dataclasses.fields(config_type)}
+        config = config_type(**{k: v for k, v in stage.settings.items() if k in names})
+        return not train(config, stage.run_dir, resume=True, show_progress=show_progress).interrupted
+
+    return run
+
+
+train_student_stage = _contract_stage("bidexhd.algorithms.student_config", "StudentConfig",
+                                      "bidexhd.algorithms.train_student", "train_student")
+train_bc_stage = _contract_stage("bidexhd.algorithms.bc_config", "BCConfig", "bidexhd.algorithms.train_bc", "train_bc")
+
+
+def evaluate_stage(stage: Stage, show_progress: bool) -> bool:
+    from bidexhd.algorithms.evaluate import evaluate_checkpoint
+
+    result = evaluate_checkpoint(stage.run_dir, episodes=stage.settings["episodes"], nthread=stage.settings["nthread"])
+    write_json_atomic(stage.run_dir / "evaluation.json", result)
+    return True
+
+
+def report_stage(stage: Stage, show_progress: bool) -> bool:
+    from bidexhd.report.build import ReportOptions, build_report
+
+    files = build_report(stage.settings["runs"], stage.run_dir, ReportOptions(
+        budget=stage.settings["budget"], rollouts=stage.settings["rollouts"], show_progress=show_progress))
+    print(f"report: {files.html}")
+    return True
+
+
+def write_json_atomic(path: Path, payload: object) -> Path:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    tmp.write_text(json.dumps(payload, indent=2) + "\n")
+    os.replace(tmp, path)
+    return path
+
+
+RUNNERS: dict[str, Runner] = {"teacher": train_teacher_stage, "student": train_student_stage, "bc": train_bc_stage,
+                              "evaluate": evaluate_stage, "report": report_stage}

@@ -1,0 +1,139 @@
+"""Reports from small fixture runs: what each table cell averages, "not run" rows, files the report references."""
+
+from __future__ import annotations
+
+import base64
+import json
+import re
+from pathlib import Path
+
+import pytest
+
+import report_factory as rf
+from bidexhd.cli.main import main
+from bidexhd.report import tables
+from bidexhd.report.build import ReportOptions, build_report
+from bidexhd.report.runs import ReportInputError, load_run, load_runs
+
+A, B = ("lift", "utensil", "shape"), ("lift", "vessel", "figure")
+
+
+@pytest.fixture
+def runs(tmp_path) -> list[Path]:
+    root = tmp_path / "runs"
+    return [rf.teacher(root, "ippo-a", A, {"train": [1.0, 0.5], "test_new": [0.2]}),
+            rf.teacher(root, "ippo-b", B, {"train": [0.25], "test_comb": [0.4]}),
+            rf.teacher(root, "ppo-a", A, {"train": [0.6]}, algo="ppo"),
+            rf.student(root, "student-k5", {A: {"train": [1.0, 0.0], "test_new": [0.3]}, B: {"train": [0.5]}}),
+            rf.student(root, "student-k0", {A: {"train": [0.2]}}, k_future=0),
+            rf.student(root, "bc", {A: {"train": [0.0]}}, policy="bc")]
+
+
+def rows_by_name(table: tables.Table) -> dict[str, list[str]]:
+    return {row[0]: row[1:] for row in table.rows}
+
+
+def test_table1_averages_groups_then_tasks_and_never_fills_rows_not_run(runs):
+    evals = tables.evaluations(load_runs(runs))
+    rows = rows_by_name(tables.table1(evals))
+    assert list(rows) == [spec.name for spec in tables.TABLE1_ROWS]
+    # IPPO: Train r1 = mean(group A (1.0 + 0.5) / 2, group B 0.25) = 0.5, not the task mean 0.583; r2 is half of r1
+    assert rows["BiDexHD-IPPO"] == ["50.00", "25.00", "40.00", "20.00", "20.00", "10.00"]
+    assert rows["BiDexHD-PPO"] == ["60.00", "30.00", "--", "--", "--", "--"]
+    for name in ("BiDexHD-IPPO (w/o stage-1)", "BiDexHD-IPPO (w/o gc)", "BiDexHD-IPPO (w/o bonus)",
+                 "BiDexHD-PPO+DAgger"):
+        assert rows[name] == [tables.NOT_RUN] * 6
+    assert rows["BC"][:2] == ["0.00", "0.00"]
+    assert rows["BiDexHD-IPPO+DAgger"] == ["50.00", "25.00", "--", "--", "30.00", "15.00"]  # K = 5 only
+
+
+def test_subtask_category_epsilon_and_k_tables(runs):
+    evals = tables.evaluations(load_runs(runs))
+    by_title = {t.title.split(" per sub-task")[0]: t for t in tables.subtask_tables(evals)}
+    ippo = rows_by_name(by_title["BiDexHD-IPPO"])
+    assert [row[1] for row in by_title["BiDexHD-IPPO"].rows] == ["(lift, utensil, shape)", "(lift, vessel, figure)",
+                                                                   "--"]
+    assert ippo["Average"][1:] == ["50.00", "25.00", "40.00", "20.00", "20.00", "10.00"]
+    assert by_title["BiDexHD-IPPO"].rows[0][2:4] == ["75.00", "37.50"]
+    assert by_title["BiDexHD-PPO"].rows[1][2:] == [tables.NOT_RUN] * 6  # PPO never ran group B
+    categories = {t.key: t for t in tables.category_tables(evals)}
+    dagger = rows_by_name(categories["category-bidexhd-ippo-dagger-eps0.1"])
+    assert dagger["lift (2)"][:2] == ["50.00", "25.00"] and dagger["Average"] == dagger["lift (2)"]
+    assert rows_by_name(categories["category-bidexhd-ppo-dagger-eps0.1"]) == {"Average": [tables.NOT_RUN] * 6}
+    epsilon = rows_by_name(tables.epsilon_table(evals))
+    assert epsilon["Train r1 (%)"] == ["25.00", "37.50", "50.00"]
+    k = rows_by_name(tables.k_table(evals))
+    assert k["Train r1 (%)"] == ["20.00", tables.NOT_RUN, tables.NOT_RUN, "50.00"]
+    assert k["Test New r1 (%)"] == ["--", tables.NOT_RUN, tables.NOT_RUN, "30.00"]
+
+
+def test_report_files_reference_only_what_exists(runs, tmp_path):
+    files = build_report(runs, tmp_path / "report", ReportOptions(rollouts=0, budget="Budget: fixtures.",
+                                                                  show_progress=False))
+    markdown, html = files.markdown.read_text(), files.html.read_text()
+    document = files.document
+    assert len(document.tables) == 1 + 1 + 5 + 5 + 2  # runs, Table 1, 5 sub-task, 5 category, ε and K
+    for table in document.tables:
+        assert f"**{table.title}**" in markdown and f'data-key="{table.key}"' in html
+    links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", markdown)
+    assert len(links) == len(document.images) == 3  # one figure per teacher group, one for the lift students
+    for link in links:
+        path = files.markdown.parent / link
+        assert path.is_file() and path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", link
+    embedded = re.findall(r'src="data:image/png;base64,([^"]+)"', html)
+    assert len(embedded) == len(links)
+    assert all(base64.b64decode(data)[:4] == b"\x89PNG" for data in embedded)
+    assert "Budget: fixtures." in markdown and "http" not in html  # self-contained: nothing to fetch
+    assert markdown.count(tables.NOT_RUN) >= 6 * 4
+
+
+def test_bad_inputs_name_the_file_and_field(runs, tmp_path):
+    evaluation = runs[0] / "evaluation.json"
+    data = json.loads(evaluation.read_text())
+    del data["splits"]["train"]["tasks"][0]["task_id"]
+    evaluation.write_text(json.dumps(data))
+    with pytest.raises(ReportInputError, match=r"evaluation\.json: missing field 'splits\.train\.tasks\[0\]\.task_id'"):
+        load_run(runs[0])
+    evaluation.write_text(json.dumps({**data, "schema_version": 2}))
+    with pytest.raises(ReportInputError, match="schema_version"):
+        load_run(runs[0])
+    evaluation.write_text("{not json")
+    with pytest.raises(ReportInputError, match="not valid JSON"):
+        load_run(runs[0])
+    (runs[1] / "metrics.csv").write_text("iteration,env_steps\n1,abc\n")
+    with pytest.raises(ReportInputError, match=r"metrics\.csv: line 2, column 'env_steps'"):
+        load_run(runs[1])
+    with pytest.raises(ReportInputError, match="no such run directory"):
+        load_run(tmp_path / "missing")
+    student = json.loads((runs[3] / "evaluation.json").read_text())
+    del student["splits"]["train"]["tasks"][0]["group"]  # a student's rows must name their group
+    (runs[3] / "evaluation.json").write_text(json.dumps(student))
+    with pytest.raises(ReportInputError, match=r"splits\.train\.tasks\[0\]\.group"):
+        load_run(runs[3])
+
+
+def test_cli_writes_both_files_and_reports_errors(runs, tmp_path, capsys):
+    out = tmp_path / "cli-report"
+    assert main(["report", *map(str, runs), "--out", str(out), "--rollouts", "0", "--no-progress"]) == 0
+    assert (out / "report.md").is_file() and (out / "report.html").is_file()
+    assert str(out / "report.html") in capsys.readouterr().out
+    assert main(["report", str(tmp_path / "nothing"), "--out", str(out)]) == 2
+    assert "no such run directory" in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_rollout_gifs_of_a_real_teacher_are_linked_and_embedded(tmp_path):
+    from bidexhd.algorithms.evaluate import evaluate_checkpoint
+    from bidexhd.algorithms.train_teacher import train_teacher
+    from test_train_teacher import tiny_config
+
+    run = tmp_path / "teacher"
+    train_teacher(tiny_config(iterations=1), run, show_progress=False)
+    (run / "evaluation.json").write_text(json.dumps(evaluate_checkpoint(run, episodes=1, nthread=1)))
+    files = build_report([run], tmp_path / "report", ReportOptions(rollouts=2, show_progress=False))
+    gifs = [i for i in files.document.images if i.path.suffix == ".gif"]
+    assert len(gifs) == 2 and all(g.path.read_bytes()[:6] == b"GIF89a" for g in gifs)
+    markdown, html = files.markdown.read_text(), files.html.read_text()
+    assert all(f"]({g.path.relative_to(files.markdown.parent).as_posix()})" in markdown for g in gifs)
+    assert html.count('src="data:image/gif;base64,') == 2
+    assert "Train" in gifs[0].caption and "Test New" in gifs[1].caption  # one task of each split the group has

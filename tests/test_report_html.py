@@ -1,0 +1,62 @@
+"""The HTML report in headless Chromium (Debian's `chromium`, installed by setup.sh): loaded from a local file,
+every table has a visible box and every image decodes. Without Chromium this fails and says how to install it."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+import subprocess
+
+import numpy as np
+
+import report_factory as rf
+from bidexhd.report.build import ReportOptions, build_report
+from bidexhd.report.document import Image, Section
+from bidexhd.report.html import to_html
+from bidexhd.sim.render import write_video
+
+CANDIDATES = ("chromium", "chromium-browser", "google-chrome", "chrome")
+
+
+def chromium() -> str:
+    found = os.environ.get("BIDEXHD_CHROMIUM") or next(filter(None, map(shutil.which, CANDIDATES)), None)
+    assert found, ("headless Chromium is needed for this test and was not found on PATH: install it with "
+                   "`sudo apt-get install chromium` (./setup.sh does this when run as root), or point "
+                   "$BIDEXHD_CHROMIUM at a Chrome/Chromium binary")
+    return found
+
+
+def rendered_dom(page) -> str:
+    """The DOM after the page's load handlers ran (virtual time lets them run before the dump)."""
+    command = [chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+               "--no-first-run", "--virtual-time-budget=10000", "--dump-dom", page.resolve().as_uri()]
+    result = subprocess.run(command, capture_output=True, text=True, timeout=120, check=False)
+    assert result.returncode == 0 and "<body" in result.stdout, result.stderr[-2000:]
+    return result.stdout
+
+
+def body_attribute(dom: str, name: str) -> int:
+    match = re.search(rf'<body[^>]*\b{name}="(\d+)"', dom)
+    assert match, f"the page's check script did not set {name} on <body>"
+    return int(match.group(1))
+
+
+def test_tables_and_images_render_in_headless_chromium(tmp_path):
+    root = tmp_path / "runs"
+    runs = [rf.teacher(root, "ippo-a", ("lift", "utensil", "shape"), {"train": [0.5], "test_new": [0.1]}),
+            rf.student(root, "student", {("lift", "utensil", "shape"): {"train": [0.25]}})]
+    files = build_report(runs, tmp_path / "report", ReportOptions(rollouts=0, show_progress=False))
+    # a rollout-like GIF too, so both embedded image types are exercised
+    gif = write_video(np.random.default_rng(0).integers(0, 255, (3, 24, 32, 3), dtype=np.uint8),
+                      tmp_path / "report" / "media" / "clip.gif", fps=5)
+    files.document.sections.append(Section("Rollouts", images=[Image(gif, "a random clip")]))
+    files.html.write_text(to_html(files.document))
+
+    dom = rendered_dom(files.html)
+    images, tables = len(files.document.images), len(files.document.tables)
+    assert images == 3 and tables == 14
+    assert body_attribute(dom, "data-images-decoded") == images
+    assert body_attribute(dom, "data-images-broken") == 0
+    assert body_attribute(dom, "data-tables-visible") == tables
+    assert dom.count("<table") == tables and "BiDexHD-IPPO+DAgger" in dom and "not run" in dom
