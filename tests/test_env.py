@@ -107,12 +107,25 @@ def test_absolute_and_delta_action_modes(taskset):
     env.step({s: torch.ones(2, 22) for s in env.agents})
     span = env._high - env._low
     torch.testing.assert_close(env.targets, torch.minimum(start + 0.1 * span, env._high))
-    absolute = BimanualEnv(taskset, 2, nthread=1)
+    absolute = BimanualEnv(taskset, 2, nthread=1, config=EnvConfig(hand_smoothing=1.0))
     absolute.reset(seed=0)
     _, targets, _ = absolute.controls({s: torch.ones(2, 22) for s in env.agents})
     torch.testing.assert_close(targets, absolute._high.expand(2, -1))
     env.close()
     absolute.close()
+
+
+def test_absolute_targets_follow_a_moving_average(taskset):
+    env = BimanualEnv(taskset, 2, nthread=1, config=EnvConfig(hand_smoothing=0.25, wrist_smoothing=0.5))
+    env.reset(seed=0)
+    start = env.targets.clone()
+    _, targets, _ = env.controls({s: torch.ones(2, 22) for s in env.agents})
+    expected = torch.tensor(([0.5] * 6 + [0.25] * 16) * 2).expand(2, -1)
+    torch.testing.assert_close(targets, start + expected * (env._high - start))
+    assert (targets - start).abs().max() > 0.1  # the commanded targets were far from the start pose
+    with pytest.raises(ValueError, match="hand_smoothing"):
+        EnvConfig(hand_smoothing=0.0)
+    env.close()
 
 
 def test_stage_two_starts_once_both_objects_hold_their_reference(taskset):

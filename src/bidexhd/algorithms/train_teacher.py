@@ -93,11 +93,12 @@ def train_teacher(config: TeacherConfig, run_dir: str | Path, *, resume: bool = 
     teacher.agent.enable_training_mode(True)  # skrl agents store transitions and update only in training mode
     rank.pool_scaler_statistics(teacher.modules)
     stats = EpisodeStats(metric_keys(env_config.thresholds), window=max(200, config.num_envs))
-    start, env_steps, wall_before = 0, 0, 0.0
+    start, env_steps, wall_before, cpu_before = 0, 0, 0.0, 0.0
     if checkpoint is not None:
         restore_modules(teacher.modules, checkpoint["modules"])
         stats.load_state_dict(checkpoint["stats"])
         start, env_steps, wall_before = checkpoint["iteration"], checkpoint["env_steps"], checkpoint["wall_s"]
+        cpu_before = checkpoint.get("cpu_s", 0.0)
         set_rng_state(checkpoint["rng"])  # last: building the agent above drew from the RNGs
         if rank.rank:  # the checkpoint holds rank 0's generators: the others must not explore as it does
             _seed_everything(rank.seed(config.seed) + start, None)
@@ -107,18 +108,19 @@ def train_teacher(config: TeacherConfig, run_dir: str | Path, *, resume: bool = 
             {"teacher": config.to_dict(), "env": asdict(env_config), "tasks": [t.task_id for t in tasks],
              "world_size": rank.world_size, "versions": {"skrl": skrl.__version__, "torch": torch.__version__}},
             indent=2, default=list))
-        log = RunLog(run_dir, stats.keys, start=start)
+        # CPU seconds of this process (all its threads): on a shared machine a fairer clock than wall time
+        log = RunLog(run_dir, stats.keys, start=start, extra=("cpu_s",))
 
     def save(iteration: int) -> Path:
         return save_checkpoint(checkpoint_path(run_dir, iteration), teacher.modules, config=config.to_dict(),
                                iteration=iteration, env_steps=env_steps, wall_s=wall_before + time.perf_counter() - t0,
-                               stats=stats.state_dict())
+                               cpu_s=cpu_before + time.process_time() - c0, stats=stats.state_dict())
 
     # ---- the loop ----------------------------------------------------------------------------------------
     agent, timesteps = teacher.agent, config.iterations * config.rollouts
     obs, _ = teacher.env.reset(seed=rank.seed(config.seed) + start)
     states = teacher.env.state()
-    t0, completed, saved, interrupted = time.perf_counter(), start, None, False
+    t0, c0, completed, saved, interrupted = time.perf_counter(), time.process_time(), start, None, False
     steps_per_iteration = config.num_envs * config.rollouts  # per rank
     bar = tqdm(total=config.iterations, initial=start, disable=not (show_progress and rank.is_main), unit="it",
                dynamic_ncols=True)
@@ -156,7 +158,8 @@ def train_teacher(config: TeacherConfig, run_dir: str | Path, *, resume: bool = 
                 row = {"iteration": completed, "env_steps": env_steps, "wall_s": wall_before + time.perf_counter() - t0,
                        "episodes": stats.episodes, **means,
                        "mean_reward": rank.averaged({"r": reward_sum / config.rollouts})["r"],
-                       "blowups": int(totals["blowups"]), "env_fps": totals["env_fps"], "fps": totals["fps"]}
+                       "blowups": int(totals["blowups"]), "env_fps": totals["env_fps"], "fps": totals["fps"],
+                       "cpu_s": cpu_before + time.process_time() - c0}
                 term_means = rank.averaged({t: {s: v / config.rollouts for s, v in sides.items()}
                                             for t, sides in terms.items()})
                 if log is not None:

@@ -20,6 +20,7 @@ import torch
 from torch import Tensor
 
 from bidexhd.sim.env_config import EnvConfig
+from bidexhd.sim.leap_constants import HAND_DOF, WRIST_DOF
 from bidexhd.sim.metrics import EpisodeMetrics
 from bidexhd.sim.observations import SENSOR_BLOCKS, observation_layout, side_observation
 from bidexhd.sim.physics import BatchedPhysics
@@ -36,22 +37,30 @@ ACTION_SIZE = 22
 class BimanualEnv:
     possible_agents: ClassVar[list[str]] = list(SIDES)
 
-    def __init__(self, taskset: TaskSet, num_envs: int, backend: str = "cpu", nthread: int | None = None,
+    def __init__(self, taskset: TaskSet, num_envs: int, backend: str | None = None, nthread: int | None = None,
                  config: EnvConfig | None = None, tasks: Sequence[Task] | None = None, device: str = "cpu"):
-        if backend != "cpu":
-            raise NotImplementedError(f"backend '{backend}' is not available yet; use backend='cpu'")
         self.config = config or EnvConfig()
+        self.backend = backend or self.config.backend  # the argument wins over EnvConfig.backend
+        if self.backend not in ("cpu", "warp"):
+            raise ValueError(f"backend '{self.backend}' is not 'cpu' or 'warp'")
         self.tasks = list(tasks) if tasks is not None else taskset.select(split="train")
         if not self.tasks:
             raise ValueError("no tasks to run: the task set has no valid tasks for this selection")
         self.taskset, self.num_envs, self.device = taskset, num_envs, torch.device(device)
         self.agents = list(SIDES)
-        scenes = build_scenes(taskset, self.config.scene, self.tasks[:num_envs])  # only tasks some env runs
-        self.scene = scenes[0]  # every scene shares this index layout (checked when the scenes are built)
+        if self.backend == "warp":
+            from bidexhd.sim.physics_warp import warp_physics  # Warp is an optional extra
+
+            self.scene, self.physics, initial = warp_physics(taskset, self.config, self.tasks[:num_envs], num_envs,
+                                                             self.device)
+        else:
+            scenes = build_scenes(taskset, self.config.scene, self.tasks[:num_envs])  # only tasks some env runs
+            self.scene = scenes[0]  # every scene shares this index layout (checked when the scenes are built)
+            self.physics = BatchedPhysics([scenes[i % len(scenes)].model for i in range(num_envs)],
+                                          self.scene.config.substeps, nthread or os.cpu_count() or 1)
+            initial = [scene.initial_qpos for scene in scenes]
         self.control_hz = 1.0 / self.scene.config.control_dt
-        self.physics = BatchedPhysics([scenes[i % len(scenes)].model for i in range(num_envs)],
-                                      self.scene.config.substeps, nthread or os.cpu_count() or 1)
-        self._initial_qpos = np.stack([scenes[i % len(scenes)].initial_qpos for i in range(num_envs)])
+        self._initial_qpos = np.stack([initial[i % len(initial)] for i in range(num_envs)])
         frequencies = [self.config.f or tracking_frequency(self.control_hz, t.fps) for t in self.tasks]
         self.task_data = build_task_tensors(self.tasks, num_envs, frequencies,
                                             object_identifiers(taskset.tasks, self.config.max_objects), self.device)
@@ -84,6 +93,8 @@ class BimanualEnv:
         self._actuators = np.concatenate([s.actuator_ids for s in sides])
         ranges = torch.as_tensor(np.concatenate([s.ctrl_range for s in sides]), dtype=torch.float32)
         self._low, self._high = ranges[:, 0], ranges[:, 1]
+        side_smoothing = [self.config.wrist_smoothing] * WRIST_DOF + [self.config.hand_smoothing] * HAND_DOF
+        self._smoothing = torch.tensor(side_smoothing * 2, dtype=torch.float32)
         self._low_rows = self._stack(self._low.expand(self.num_envs, -1).to(self.device))
         self._span_rows = self._stack((self._high - self._low).expand(self.num_envs, -1).to(self.device))
         self._object_qpos = [s.object_qpos_adr for s in sides]
@@ -149,7 +160,8 @@ class BimanualEnv:
 
     def _joint_targets(self, action: Tensor) -> Tensor:
         if self.config.action_mode == "absolute":
-            return self._low + 0.5 * (action + 1.0) * (self._high - self._low)
+            commanded = self._low + 0.5 * (action + 1.0) * (self._high - self._low)
+            return self.targets + self._smoothing * (commanded - self.targets)
         step = action * self.config.delta_scale * (self._high - self._low)
         return torch.minimum(torch.maximum(self.targets + step, self._low), self._high)
 
@@ -172,9 +184,9 @@ class BimanualEnv:
 
     def _read(self) -> dict[str, Tensor]:
         """Both sides' joint and sensor quantities as stacked (2N, ·) tensors."""
-        state = torch.from_numpy(self.physics.state).to(self.device, torch.float32)
-        sensors = torch.from_numpy(self.physics.sensordata).to(self.device, torch.float32)
-        qpos, qvel = state[:, self.physics.qpos_slice], state[:, self.physics.qvel_slice]
+        # numpy views (cpu) or torch views of the device arrays (warp): as_tensor copies neither
+        qpos, qvel, sensors = (torch.as_tensor(x).to(self.device, torch.float32)
+                               for x in (self.physics.qpos, self.physics.qvel, self.physics.sensordata))
         joints = self._stack(qpos[:, self._qpos_index])
         out = {"joint_pos_scaled": 2.0 * (joints - self._low_rows) / self._span_rows - 1.0,
                "joint_vel": self._stack(qvel[:, self._dof_index]) * self.config.velocity_scale}

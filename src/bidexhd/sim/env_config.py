@@ -9,6 +9,7 @@ from bidexhd.sim.metrics import DEFAULT_THRESHOLDS
 from bidexhd.sim.reward import RewardConfig
 from bidexhd.sim.scene import SceneConfig
 from bidexhd.sim.stages import DEFAULT_U
+from bidexhd.sim.warp_config import WarpConfig
 
 
 @dataclass(kw_only=True)
@@ -22,6 +23,13 @@ class EnvConfig:
     the previous target by `delta_scale` × range per step."""
     delta_scale: float = 0.05
     """Largest target change per control step in delta mode, as a fraction of the joint range."""
+    hand_smoothing: float = 0.1
+    """Absolute mode: each step the 16 finger targets move this fraction of the way from the previous target
+    to the commanded one (public code's `actionsMovingAverage` 0.1); 1 disables smoothing."""
+    wrist_smoothing: float = 0.1
+    """The same moving average for the 6 wrist (or arm) targets. The public code does not smooth its arm, whose
+    inertia filters the targets; our floating wrist follows a target within ~0.1 s, so unsmoothed exploration
+    noise shakes the hand and flings the objects (BENCHMARKS.md: Train r1 0 vs 0.045 after ~57 k env steps)."""
     episode_length: int = 300
     """Control steps per episode (6 s at 50 Hz): time to grasp and lift plus the ~2 s GRAB segments."""
     u: int = DEFAULT_U
@@ -47,3 +55,13 @@ class EnvConfig:
     of reach: the episode ends (the public code's 0.85 m rule)."""
     seed: int = 0
     """Seed of the reset noise."""
+    backend: Literal["cpu", "warp"] = "cpu"
+    """Physics: "cpu" (mujoco.rollout threads, one model per task) or "warp" (MuJoCo Warp on the env's torch
+    device, all tasks in one batched model; `pip install -e .[warp]`)."""
+    warp: WarpConfig = field(default_factory=WarpConfig)
+    """Contact and constraint buffer sizes and CUDA-graph use of the "warp" backend."""
+
+    def __post_init__(self) -> None:
+        for name in ("hand_smoothing", "wrist_smoothing"):
+            if not 0.0 < getattr(self, name) <= 1.0:
+                raise ValueError(f"EnvConfig.{name} must be in (0, 1], got {getattr(self, name)}")
