@@ -20,7 +20,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     env.add_argument("--repeats", type=int, default=3, help="timed runs per setting (median reported)")
     env.add_argument("--torch-threads", type=int, default=1,
                      help="torch threads (tiny per-env tensors gain nothing from more; they compete with MuJoCo)")
-    env.add_argument("--backend", choices=("cpu",), default="cpu")
+    env.add_argument("--backend", choices=("cpu", "warp"), default="cpu",
+                     help="cpu: mujoco.rollout threads; warp: MuJoCo Warp, all tasks in one batched model")
+    env.add_argument("--device", default="cpu", help="torch (and Warp) device: cpu or cuda")
     env.add_argument("--json", action="store_true", help="print JSON")
     env.set_defaults(handler=bench_env_command)
 
@@ -34,9 +36,10 @@ def bench_env_command(args: argparse.Namespace) -> int:
     torch.set_num_threads(args.torch_threads)
 
     taskset = TaskSet.load(args.taskset)
-    results = [bench_env(taskset, n, args.nthread, args.steps, args.repeats) for n in args.num_envs]
+    results = [bench_env(taskset, n, args.nthread, args.steps, args.repeats, backend=args.backend,
+                         device=args.device) for n in args.num_envs]
     if args.json:
-        print_json({"backend": args.backend, "results": [r.to_dict() for r in results]})
+        print_json({"backend": args.backend, "device": args.device, "results": [r.to_dict() for r in results]})
         return 0
     print_table(["num_envs", "threads", "env steps/s", "raw steps/s", "ratio"],
                 [[r.num_envs, r.nthread, round(r.env_steps_per_s), round(r.raw_steps_per_s), r.ratio]

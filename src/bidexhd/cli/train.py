@@ -47,6 +47,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     teacher.add_argument("--net", type=parse_net, default="paper",
                          help="MLP widths: paper (1024,1024,512,512), cpu (256,256,128), tiny (32,32) or 'a,b,...'")
     teacher.add_argument("--nthread", type=int, default=None, help="MuJoCo threads (default: all cores)")
+    teacher.add_argument("--backend", choices=("cpu", "warp"), default=None,
+                         help="physics: cpu (mujoco.rollout; default) or warp (MuJoCo Warp on --device; warp extra)")
     teacher.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
                          help="EnvConfig override, e.g. episode_length=200 or reward.gate=or; repeatable")
     teacher.add_argument("--out", default=None,
@@ -74,7 +76,8 @@ def config_from_args(args: argparse.Namespace):
                              else defaults.checkpoint_interval),
         hidden_sizes=net, ablation=args.ablation, seed=args.seed, device=args.device,
         torch_threads=args.torch_threads or None,
-        env_overrides=dict(parse_override(text) for text in args.env))
+        env_overrides={**dict(parse_override(text) for text in args.env),
+                       **({"backend": args.backend} if args.backend else {})})
 
 
 def teacher_command(args: argparse.Namespace) -> int:

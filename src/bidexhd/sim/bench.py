@@ -30,10 +30,12 @@ class EnvBenchResult:
 
 
 def bench_env(taskset: TaskSet, num_envs: int, nthread: int, steps: int = 50, repeats: int = 3,
-              config: EnvConfig | None = None, seed: int = 0) -> EnvBenchResult:
+              config: EnvConfig | None = None, seed: int = 0, backend: str = "cpu",
+              device: str = "cpu") -> EnvBenchResult:
     """Median control steps/s (summed over envs) of env.step and of the bare physics, alternated per repeat
-    so that both see the same machine load."""
-    env = BimanualEnv(taskset, num_envs, nthread=nthread, config=config, tasks=taskset.select())
+    so that both see the same machine load. Both wait for the device (the env reads its step's results)."""
+    env = BimanualEnv(taskset, num_envs, backend=backend, nthread=nthread, config=config, tasks=taskset.select(),
+                      device=device)
     generator = torch.Generator().manual_seed(seed)
     actions = [{s: torch.rand(num_envs, 22, generator=generator) * 2 - 1 for s in env.agents} for _ in range(steps)]
     env.reset(seed=seed)

@@ -100,8 +100,8 @@ class Scene:
         return {"left": self.left, "right": self.right}
 
 
-def build_scene(tool: ObjectAsset, obj: ObjectAsset, config: SceneConfig | None = None) -> Scene:
-    config = config or SceneConfig()
+def robot_spec(config: SceneConfig) -> mujoco.MjSpec:
+    """The scene without its tool, object and sensors: options, table, lights, camera and both robots."""
     if config.embodiment not in ("floating", "arm"):
         raise ValueError(f"embodiment must be 'floating' or 'arm', not {config.embodiment!r}")
     spec = mujoco.MjSpec()
@@ -116,18 +116,34 @@ def build_scene(tool: ObjectAsset, obj: ObjectAsset, config: SceneConfig | None 
     add_stage(spec, config)
     for side in leap.SIDES:
         _add_robot(spec, side, config)
-    x = config.object_separation / 2
-    for name, asset, sign in (("object", obj, -1.0), ("tool", tool, 1.0)):
-        pos = np.array([sign * x, config.object_distance, resting_height(asset, config.table_height)])
-        add_free_object(spec, name, asset, pos, config.object_friction, config.object_condim)
-    add_sensors(spec)
-    model = spec.compile()
+    return spec
+
+
+def object_start(config: SceneConfig, name: str, asset: ObjectAsset) -> np.ndarray:
+    """Start position of the "object" (left) or "tool" (right) body, resting on the table."""
+    sign = 1.0 if name == "tool" else -1.0
+    return np.array([sign * config.object_separation / 2, config.object_distance,
+                     resting_height(asset, config.table_height)])
+
+
+def scene_from_model(model: mujoco.MjModel, config: SceneConfig, tool_mesh: str = "", object_mesh: str = "") -> Scene:
+    """Index a compiled scene model (robots first, then object and tool, then the sensors)."""
     adr, dim = model.sensor_adr, model.sensor_dim
     sensor_slices = {model.sensor(i).name: slice(int(adr[i]), int(adr[i] + dim[i])) for i in range(model.nsensor)}
     return Scene(model=model, config=config, left=side_index(model, "left"), right=side_index(model, "right"),
                  sensor_slices=sensor_slices, initial_qpos=model.qpos0.copy(), table_height=config.table_height,
-                 tool_mesh=tool.mesh_id, object_mesh=obj.mesh_id,
+                 tool_mesh=tool_mesh, object_mesh=object_mesh,
                  size_signature=(model.nq, model.nv, model.nu, model.na, model.nsensordata))
+
+
+def build_scene(tool: ObjectAsset, obj: ObjectAsset, config: SceneConfig | None = None) -> Scene:
+    config = config or SceneConfig()
+    spec = robot_spec(config)
+    for name, asset in (("object", obj), ("tool", tool)):
+        add_free_object(spec, name, asset, object_start(config, name, asset), config.object_friction,
+                        config.object_condim)
+    add_sensors(spec)
+    return scene_from_model(spec.compile(), config, tool.mesh_id, obj.mesh_id)
 
 
 def _add_robot(spec: mujoco.MjSpec, side: str, config: SceneConfig) -> None:

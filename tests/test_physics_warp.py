@@ -1,0 +1,168 @@
+"""MuJoCo Warp backend on Warp's CPU device: the batched scene, CPU-vs-Warp agreement, resets, buffer overflow.
+
+Warp compiles its kernels on first use (about 1.5 min on 2 cores, then cached in ~/.cache/warp), so every
+test that steps Warp is marked slow and they share one module-scoped environment where they can.
+"""
+
+from __future__ import annotations
+
+import functools
+import json
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from bidexhd.assets.registry import AssetRegistry
+from bidexhd.datasets.benchmark import build_demonstrations, load_benchmark
+from bidexhd.sim.env import BimanualEnv
+from bidexhd.sim.env_config import EnvConfig
+from bidexhd.sim.scene import build_scenes
+from bidexhd.sim.scene_batched import build_batched_scene
+from bidexhd.sim.warp_config import WarpConfig
+from bidexhd.tasks.builder import build_taskset
+from bidexhd.tasks.config import TaskBuildConfig
+from bidexhd.tasks.taskset import TaskSet
+
+GROUP = ("inspect", "shape", "figure")
+STEPS = 40
+# Measured on this rollout (float32 Warp vs float64 MuJoCo, same contacts model); see docs/simulation.md.
+JOINT_TOL = 1e-5  # scaled joint positions ([-1, 1] over each range); measured 1.3e-6
+OBJECT_POS_TOL = 1e-3  # m; measured 1.3e-4 (resting contacts settle a little differently)
+REWARD_TOL = 3e-3  # per step; measured 5.7e-4
+
+
+@functools.cache
+def tiny_taskset_file() -> Path:
+    """Two inspect tasks whose objects have different meshes and piece counts (duck: 3 pieces, apple: 2)."""
+    definition = load_benchmark()
+    groups = tuple(replace(g, pairs=g.pairs[:2]) for g in definition.groups if g.key == GROUP)
+    registry = AssetRegistry()
+    demos, failures = build_demonstrations(replace(definition, groups=groups), registry, show_progress=False)
+    assert not failures
+    config = TaskBuildConfig(groups=[GROUP], min_group_size_for_test=99)
+    taskset = build_taskset(demos, definition.name, registry, config, show_progress=False)
+    return taskset.save(Path(tempfile.mkdtemp(prefix="bidexhd-warp-")) / "tasks.npz")
+
+
+@pytest.fixture(scope="module")
+def taskset() -> TaskSet:
+    return TaskSet.load(tiny_taskset_file())
+
+
+def gentle_actions(steps: int, num_envs: int) -> list[dict[str, torch.Tensor]]:
+    """Slow sinusoids around mid-range: fingers and wrists move, objects are touched but not flung."""
+    t = torch.arange(steps, dtype=torch.float32)[:, None, None]
+    phase = torch.linspace(0, 3.0, 22)[None, None, :] + torch.arange(num_envs)[None, :, None]
+    wave = 0.4 * torch.sin(2 * torch.pi * t / 40 + phase)
+    return [{"left": wave[k], "right": -wave[k]} for k in range(steps)]
+
+
+def test_batched_scene_keeps_the_cpu_layout_and_marks_absent_pieces(taskset):
+    batched = build_batched_scene(taskset, tasks=taskset.tasks)
+    cpu = build_scenes(taskset, tasks=taskset.tasks)
+    assert batched.scene.sensor_slices == cpu[0].sensor_slices
+    for side in ("left", "right"):
+        assert np.array_equal(batched.scene.sides[side].qpos_adr, cpu[0].sides[side].qpos_adr)
+        assert batched.scene.sides[side].object_qpos_adr == cpu[0].sides[side].object_qpos_adr
+    # each row starts where its own CPU scene does (objects resting at their own heights)
+    assert np.allclose(batched.initial_qpos, np.stack([s.initial_qpos for s in cpu]), atol=1e-9)
+    pieces = [len(taskset.assets[t.object_mesh].convex_pieces) for t in taskset.tasks]
+    assert pieces == [3, 2]
+    assert batched.absent_geoms.sum(1).tolist() == [0, 1]
+    model = batched.scene.model
+    object_mass = [m.body_mass[m.body("object").id] for m in batched.row_models]
+    assert object_mass[0] != object_mass[1]
+    assert all(m.ngeom == model.ngeom and m.nmesh == model.nmesh for m in batched.row_models)
+
+
+def test_device_model_holds_one_row_per_task(taskset):
+    from bidexhd.sim.physics_warp import per_world_model
+
+    batched = build_batched_scene(taskset, tasks=taskset.tasks)
+    model = per_world_model(batched)
+    dataid = model.geom_dataid.numpy()
+    assert dataid.shape == (2, batched.scene.model.ngeom)
+    assert (dataid[batched.absent_geoms] == -1).all() and (dataid[~batched.absent_geoms] >= -1).all()
+    body = batched.scene.model.body("object").id
+    masses = model.body_mass.numpy()[:, body]
+    assert np.allclose(masses, [m.body_mass[body] for m in batched.row_models])
+
+
+@pytest.fixture(scope="module")
+def warp_env(taskset):
+    env = BimanualEnv(taskset, 2, backend="warp", tasks=taskset.tasks)
+    yield env
+    env.close()
+
+
+@pytest.mark.slow
+def test_cpu_and_warp_rollouts_agree(taskset, warp_env):
+    cpu = BimanualEnv(taskset, 2, tasks=taskset.tasks, nthread=1)
+    joints_diff, object_diff, reward_diff = [], [], []
+    obs_cpu, _ = cpu.reset(seed=0)
+    obs_warp, _ = warp_env.reset(seed=0)
+    assert torch.allclose(obs_cpu["left"], obs_warp["left"], atol=1e-5)
+    for actions in gentle_actions(STEPS, 2):
+        _, reward_cpu, term_cpu, _, _ = cpu.step(actions)
+        _, reward_warp, term_warp, _, _ = warp_env.step(actions)
+        assert not term_cpu["left"].any() and not term_warp["left"].any()
+        q_cpu, q_warp = cpu.quantities(), warp_env.quantities()
+        joints_diff.append((q_cpu["joint_pos_scaled"] - q_warp["joint_pos_scaled"]).abs().max().item())
+        object_diff.append((q_cpu["obj_pos"] - q_warp["obj_pos"]).abs().max().item())
+        reward_diff.append(max((reward_cpu[s] - reward_warp[s]).abs().max().item() for s in ("left", "right")))
+    cpu.close()
+    print(f"max |Δ| joints {max(joints_diff):.2e}, object pos {max(object_diff):.2e} m, reward {max(reward_diff):.2e}")
+    assert max(joints_diff) < JOINT_TOL
+    assert max(object_diff) < OBJECT_POS_TOL
+    assert max(reward_diff) < REWARD_TOL
+
+
+@pytest.mark.slow
+def test_blow_up_resets_only_that_world(warp_env):
+    warp_env.reset(seed=0)
+    zero = {s: torch.zeros(2, 22) for s in warp_env.agents}
+    for _ in range(3):
+        warp_env.step(zero)
+    kept = warp_env.physics.qpos[0].clone()
+    warp_env.physics.qvel[1] = torch.nan
+    blowups = warp_env.blowups
+    _, _, terminated, _, info = warp_env.step(zero)
+    assert info["blowups"] == 1 and warp_env.blowups == blowups + 1
+    assert terminated["left"][:, 0].tolist() == [False, True]
+    assert torch.isfinite(warp_env.physics.qvel).all()
+    assert torch.allclose(warp_env.physics.qpos[1, :44], torch.as_tensor(warp_env._initial_qpos[1, :44],
+                                                                          dtype=torch.float32))
+    assert not torch.allclose(warp_env.physics.qpos[0], kept)  # world 0 went on stepping
+
+
+@pytest.mark.slow
+def test_too_small_contact_buffer_raises_a_clear_error(taskset):
+    config = EnvConfig(backend="warp", warp=WarpConfig(nconmax=1, njmax=8))
+    env = BimanualEnv(taskset, 2, config=config, tasks=taskset.tasks)
+    env.reset(seed=0)
+    with pytest.raises(RuntimeError, match=r"nconmax=1, njmax=8.*EnvConfig.warp"):
+        env.step({s: torch.zeros(2, 22) for s in env.agents})
+    env.close()
+
+
+@pytest.mark.slow
+def test_bench_and_train_commands_run_on_warp(tmp_path, capsys):
+    from bidexhd.cli.main import main
+
+    taskset = str(tiny_taskset_file())
+    assert main(["bench", "env", "--backend", "warp", "--taskset", taskset, "--num-envs", "2", "--steps", "2",
+                 "--repeats", "1", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["backend"] == "warp" and result["results"][0]["num_envs"] == 2
+    assert result["results"][0]["env_steps_per_s"] > 0
+    run_dir = tmp_path / "run"
+    assert main(["train", "teacher", "--backend", "warp", "--taskset", taskset, "--group", "(inspect, shape, figure)",
+                 "--num-envs", "2", "--iterations", "1", "--net", "tiny", "--env", "episode_length=12",
+                 "--out", str(run_dir), "--no-progress"]) == 0
+    config = json.loads((run_dir / "config.json").read_text())
+    assert config["teacher"]["env_overrides"]["backend"] == "warp" and config["env"]["backend"] == "warp"
+    assert (run_dir / "metrics.csv").read_text().count("\n") == 2
