@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import csv
 import functools
+import json
 import re
 import tempfile
 from pathlib import Path
@@ -12,10 +13,12 @@ import pytest
 import torch
 
 from bidexhd.algorithms.checkpoint import latest_checkpoint
+from bidexhd.algorithms.evaluate import evaluate_checkpoint
 from bidexhd.algorithms.student_config import StudentConfig
 from bidexhd.algorithms.teacher_pool import TeacherPool, check_compatible, load_teacher_runs
 from bidexhd.algorithms.train_student import resume_student_config, train_student
 from bidexhd.algorithms.train_teacher import train_teacher
+from bidexhd.cli.main import main
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.tasks.taskset import TaskSet
 from test_train_teacher import tiny_config, tiny_taskset_file
@@ -104,3 +107,19 @@ def test_teachers_must_share_the_env_configuration_and_one_group_each(tmp_path):
         check_compatible([short, longer])
     with pytest.raises(ValueError, match="no tasks of category 'lift'"):
         train_student(student_config(category="lift"), tmp_path, show_progress=False)
+
+
+def test_evaluate_accepts_student_checkpoints_and_writes_next_to_the_run(tmp_path):
+    run = tmp_path / "student"
+    train_student(student_config(iterations=1, k_future=2), run, show_progress=False)
+    assert main(["evaluate", "--checkpoint", str(run), "--episodes", "1", "--nthread", "1"]) == 0
+    result = json.loads((run / "evaluation.json").read_text())
+    assert result["policy"] == "student" and result["algo"] == "dagger" and result["teacher_algo"] == "ippo"
+    assert result["category"] == "pour" and result["groups"] == [["pour", "vessel", "vessel"]]
+    assert result["k_future"] == 2 and result["iteration"] == 1
+    taskset = TaskSet.load(tiny_taskset_file())
+    for split, entry in result["splits"].items():
+        assert [t["task_id"] for t in entry["tasks"]] == [t.task_id for t in taskset.select(split=split)]
+        assert all(t["group"] == ["pour", "vessel", "vessel"] and 0 <= t["r2@0.1"] <= 1 for t in entry["tasks"])
+    again = evaluate_checkpoint(run, episodes=1, nthread=1)
+    assert again["splits"] == result["splits"]  # deterministic, point sampling included

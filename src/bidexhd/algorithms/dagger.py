@@ -114,7 +114,8 @@ def run_dagger(config: StudentConfig, run_dir: str | Path, *, resume: bool = Fal
 
     def save(iteration: int) -> Path:
         return save_checkpoint(checkpoint_path(run_dir, iteration), modules, policy="student", config=config.to_dict(),
-                               teacher_config=runs[0].config.to_dict(), teacher_algos=pool.algos, groups=covered,
+                               taskset=str(taskset_path), teacher_config=runs[0].config.to_dict(),
+                               teacher_algos=pool.algos, groups=covered,
                                iteration=iteration, env_steps=env_steps, stats=stats.state_dict(),
                                wall_s=wall_before + time.perf_counter() - t0)
 

@@ -1,38 +1,50 @@
-"""Deterministic evaluation of a teacher checkpoint on its group's Train, Test Comb and Test New tasks.
+"""Deterministic evaluation of a checkpoint (teacher, student or BC) on Train, Test Comb and Test New tasks.
 
 Each split gets its own env batch of M tasks × `episodes` envs (env i → task i mod M) and runs the policy's
 mean actions until every env has finished one episode; only that first episode counts, so each task has
 exactly `episodes` episodes. Reported averages are unweighted means over tasks (the paper's convention).
+A teacher is evaluated on its group's tasks, a student or BC policy on its category's groups
+(`evaluate_student.py`); the split, episode and JSON code below is shared.
 
 JSON schema (`schema_version` 1):
 
-    {"schema_version": 1, "checkpoint": str, "iteration": int, "env_steps": int,
-     "group": [verb, tool, object], "algo": str, "ablation": str, "taskset": str,
-     "thresholds": [0.05, 0.075, 0.1], "episodes_per_task": int, "deterministic": true,
+    {"schema_version": 1, "policy": "teacher" | "student" | "bc", "checkpoint": str, "iteration": int,
+     "env_steps": int, "taskset": str, "thresholds": [0.05, 0.075, 0.1], "episodes_per_task": int,
+     "deterministic": true,
+     teacher: "group": [verb, tool, object], "algo": "ippo" | "ppo" | "mappo", "ablation": str,
+     student: "category": str, "groups": [[verb, tool, object], ...], "k_future": int, "teacher_algo": str,
+              "algo": "dagger",
+     bc:      "category": str, "groups": [...], "k_future": int, "algo": "bc",
      "splits": {"train" | "test_comb" | "test_new":
                   {"empty": bool, "num_tasks": int,
-                   "tasks": [{"task_id": str, "triplet": [..], "episodes": int, "r1@0.05": float, "r2@0.05": ...}],
+                   "tasks": [{"task_id": str, "triplet": [..], "group": [..], "episodes": int,
+                              "r1@0.05": float, "r2@0.05": ...}],
                    "mean": {"r1@0.05": float, ...} | null,           # null when the split is empty
                    "note": str}},                                    # only when empty
      "unseen": {"splits": [...], "mean": {...}} | null}              # mean of the non-empty test splits' means
+
+Files written before the "policy" key existed are teacher evaluations.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import torch
+from torch import Tensor
 
-from bidexhd.algorithms.agents import build_teacher
-from bidexhd.algorithms.checkpoint import load_checkpoint, resolve_checkpoint, restore_modules
+from bidexhd.algorithms.checkpoint import load_checkpoint, resolve_checkpoint
 from bidexhd.algorithms.run_log import metric_keys
 from bidexhd.algorithms.teacher_config import TeacherConfig
+from bidexhd.algorithms.teacher_pool import TeacherPool, TeacherRun
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.tasks.taskset import SPLITS, Task, TaskSet
 
 SCHEMA_VERSION = 1
+Policy = Callable[[dict[str, Tensor]], dict[str, Tensor]]
 
 
 def evaluate_checkpoint(checkpoint: str | Path, *, taskset: str | Path | None = None, episodes: int = 4,
@@ -41,69 +53,73 @@ def evaluate_checkpoint(checkpoint: str | Path, *, taskset: str | Path | None = 
         raise ValueError("episodes must be at least 1")
     path = resolve_checkpoint(checkpoint)
     payload = load_checkpoint(path)
+    if payload.get("policy", "teacher") != "teacher":
+        from bidexhd.algorithms.evaluate_student import evaluate_student
+
+        return evaluate_student(path, payload, taskset=taskset, episodes=episodes, nthread=nthread, seed=seed)
     config = TeacherConfig.from_dict(payload["config"])
     if config.torch_threads:
         torch.set_num_threads(config.torch_threads)
     taskset_path = str(taskset or config.taskset)
     loaded = TaskSet.load(taskset_path)
-    tasks_by_split = {split: loaded.select(config.group, split) for split in SPLITS}
-    thresholds = config.env_config().thresholds
-    splits = {}
+    env_config = config.env_config()
+    run = TeacherRun(str(path), path, config, payload["modules"])
+
+    def run_split(tasks: list[Task]) -> dict[str, Tensor]:
+        env_config.seed = seed
+        env = BimanualEnv(loaded, len(tasks) * episodes, nthread=nthread, config=env_config, tasks=tasks,
+                          device=config.device)
+        try:
+            return first_episode_metrics(env, TeacherPool([run], env).label, seed)
+        finally:
+            env.close()
+
+    splits, unseen = evaluate_splits({s: loaded.select(config.group, s) for s in SPLITS}, run_split,
+                                     env_config.thresholds, episodes, f"group {list(config.group)}")
+    return {"schema_version": SCHEMA_VERSION, "policy": "teacher", "checkpoint": str(path),
+            "iteration": payload["iteration"], "env_steps": payload["env_steps"], "group": list(config.group),
+            "algo": config.algo, "ablation": config.ablation, "taskset": taskset_path,
+            "thresholds": list(env_config.thresholds), "episodes_per_task": episodes, "deterministic": True,
+            "splits": splits, "unseen": unseen}
+
+
+def evaluate_splits(tasks_by_split: dict[str, list[Task]], run_split: Callable[[list[Task]], dict[str, Tensor]],
+                    thresholds, episodes: int, scope: str) -> tuple[dict[str, Any], dict[str, Any] | None]:
+    """(per-split entries, unseen summary) of the JSON; `run_split(tasks)` gives first-episode metrics per env."""
+    keys, splits = metric_keys(thresholds), {}
     for split, tasks in tasks_by_split.items():
         if not tasks:
             splits[split] = {"empty": True, "num_tasks": 0, "tasks": [], "mean": None,
-                             "note": f"group {list(config.group)} has no {split} tasks in this task set"}
+                             "note": f"{scope} has no {split} tasks in this task set"}
             continue
-        per_env = run_split(config, payload["modules"], loaded, tasks, episodes, nthread, seed)
-        rows = [{"task_id": t.task_id, "triplet": list(t.triplet), "episodes": episodes,
+        per_env = run_split(tasks)
+        rows = [{"task_id": t.task_id, "triplet": list(t.triplet), "group": list(t.group), "episodes": episodes,
                  **{k: float(v[j::len(tasks)].mean()) for k, v in per_env.items()}} for j, t in enumerate(tasks)]
-        keys = metric_keys(thresholds)
         splits[split] = {"empty": False, "num_tasks": len(tasks), "tasks": rows,
                          "mean": {k: sum(r[k] for r in rows) / len(rows) for k in keys}}
     tests = [s for s in ("test_comb", "test_new") if not splits[s]["empty"]]
-    unseen = ({"splits": tests, "mean": {k: sum(splits[s]["mean"][k] for s in tests) / len(tests)
-                                         for k in metric_keys(thresholds)}} if tests else None)
-    return {"schema_version": SCHEMA_VERSION, "checkpoint": str(path), "iteration": payload["iteration"],
-            "env_steps": payload["env_steps"], "group": list(config.group), "algo": config.algo,
-            "ablation": config.ablation, "taskset": taskset_path, "thresholds": list(thresholds),
-            "episodes_per_task": episodes, "deterministic": True, "splits": splits, "unseen": unseen}
+    unseen = ({"splits": tests, "mean": {k: sum(splits[s]["mean"][k] for s in tests) / len(tests) for k in keys}}
+              if tests else None)
+    return splits, unseen
 
 
-def run_split(config: TeacherConfig, modules: dict, taskset: TaskSet, tasks: list[Task], episodes: int,
-              nthread: int | None, seed: int) -> dict[str, torch.Tensor]:
-    """First-episode r1/r2 of M × episodes envs, {key: (N,) tensor}; env i ran tasks[i mod M]."""
-    env_config = config.env_config()
-    env_config.seed = seed
-    env = BimanualEnv(taskset, len(tasks) * episodes, nthread=nthread, config=env_config, tasks=tasks,
-                      device=config.device)
-    try:
-        teacher = build_teacher(config, env, memory=False)
-        restore_modules(teacher.modules, modules)
-        teacher.agent.enable_training_mode(False, apply_to_models=True)
-        n, keys = env.num_envs, metric_keys(env_config.thresholds)
-        result = {k: torch.full((n,), math.nan) for k in keys}
-        finished = torch.zeros(n, dtype=torch.bool)
-        obs, _ = teacher.env.reset(seed=seed)
-        states = teacher.env.state()
-        # an episode lasts at most episode_length steps, so every env is done by then; the margin is for safety
-        for step in range(2 * env_config.episode_length + 2):
-            with torch.no_grad():
-                _, outputs = teacher.agent.act(obs, states, timestep=step, timesteps=0)
-                obs, _, terminated, truncated, info = teacher.env.step(teacher.env.mean_actions(outputs))
-            states = teacher.env.state()
-            if "episode" in info:
-                done = _flags(terminated) | _flags(truncated)
-                ids = torch.nonzero(done).flatten()  # the order BimanualEnv reports finished envs in
-                first = ~finished[ids]
-                for k in keys:
-                    result[k][ids[first]] = info["episode"][k][first].float()
-                finished[ids] = True
-            if finished.all():
-                return result
-        raise RuntimeError(f"{int((~finished).sum())} envs never finished an episode")
-    finally:
-        env.close()
-
-
-def _flags(x: dict[str, torch.Tensor] | torch.Tensor) -> torch.Tensor:
-    return (x["left"] if isinstance(x, dict) else x).flatten().to(torch.bool)
+def first_episode_metrics(env: BimanualEnv, policy: Policy, seed: int) -> dict[str, Tensor]:
+    """Run `policy` (teacher observations -> actions per side) until every env has finished an episode; the
+    first episode's r1/r2 of each env, {key: (N,) tensor}."""
+    n, keys = env.num_envs, metric_keys(env.config.thresholds)
+    result = {k: torch.full((n,), math.nan) for k in keys}
+    finished = torch.zeros(n, dtype=torch.bool)
+    obs, _ = env.reset(seed=seed)
+    # an episode lasts at most episode_length steps, so every env is done by then; the margin is for safety
+    for _ in range(2 * env.config.episode_length + 2):
+        with torch.no_grad():
+            obs, _, terminated, truncated, info = env.step(policy(obs))
+        if "episode" in info:
+            ids = torch.nonzero((terminated["left"] | truncated["left"]).flatten()).flatten()  # the order reported
+            first = ~finished[ids]
+            for k in keys:
+                result[k][ids[first]] = info["episode"][k][first].float()
+            finished[ids] = True
+        if finished.all():
+            return result
+    raise RuntimeError(f"{int((~finished).sum())} envs never finished an episode")

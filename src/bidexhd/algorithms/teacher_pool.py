@@ -93,7 +93,7 @@ class TeacherPool:
 
     @torch.no_grad()
     def label(self, obs: dict[str, Tensor]) -> dict[str, Tensor]:
-        """The teachers' mean actions {side: (N, 22)} for the env's current teacher observations `obs`."""
+        """The teachers' mean actions {side: (N, 22)}, clipped to [-1, 1], for the env's teacher observations `obs`."""
         n = obs["left"].shape[0]
         actions = {side: torch.zeros(n, self.action_size) for side in obs}
         for rows, teacher in self.experts:
@@ -107,6 +107,6 @@ class TeacherPool:
                 _, outputs = teacher.agent.act(torch.cat([left, right], dim=1), None, timestep=0, timesteps=0)
                 chosen = dict(zip(("left", "right"), outputs["mean_actions"].split(self.action_size, dim=1),
                                   strict=True))
-            for side in actions:
-                actions[side][rows] = chosen[side].to(actions[side].dtype)
+            for side in actions:  # clipped as the env clips them: what the teacher commands, not its raw mean
+                actions[side][rows] = chosen[side].to(actions[side].dtype).clamp(-1.0, 1.0)
         return actions

@@ -1,4 +1,5 @@
-"""`bidexhd evaluate`: deterministic evaluation of a teacher checkpoint on Train, Test Comb and Test New."""
+"""`bidexhd evaluate`: deterministic evaluation of a teacher, student or BC checkpoint on Train, Test Comb and Test
+New."""
 
 from __future__ import annotations
 
@@ -11,14 +12,15 @@ from bidexhd.cli.output import print_json, print_table
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     evaluate = subparsers.add_parser(
-        "evaluate", help="evaluate a teacher checkpoint per split and per task",
-        description="Run a teacher's mean actions on its group's Train, Test Comb and Test New tasks (one env batch "
-                    "per split, every env one full episode) and report r1/r2 at eps 0.05, 0.075 and 0.1.")
+        "evaluate", help="evaluate a teacher, student or BC checkpoint per split and per task",
+        description="Run a policy's mean actions on its Train, Test Comb and Test New tasks (a teacher: its group's; "
+                    "a student or BC policy: its category's groups; one env batch per split, every env one full "
+                    "episode) and report r1/r2 at eps 0.05, 0.075 and 0.1.")
     evaluate.add_argument("--checkpoint", required=True,
                           help="checkpoint file, or a run directory (its latest checkpoint)")
-    evaluate.add_argument("--out", default=None, help="write the result JSON here")
+    evaluate.add_argument("--out", default=None, help="write the result JSON here (default RUN_DIR/evaluation.json)")
     evaluate.add_argument("--episodes", type=int, default=4, help="episodes per task (envs per task)")
-    evaluate.add_argument("--taskset", default=None, help="task-set file (default: the one the teacher trained on)")
+    evaluate.add_argument("--taskset", default=None, help="task-set file (default: the one the policy trained on)")
     evaluate.add_argument("--nthread", type=int, default=None, help="MuJoCo threads (default: all cores)")
     evaluate.add_argument("--seed", type=int, default=0, help="seed of the initial object noise")
     evaluate.add_argument("--json", action="store_true", help="print the result JSON")
@@ -30,9 +32,9 @@ def evaluate_command(args: argparse.Namespace) -> int:
 
     result = evaluate_checkpoint(args.checkpoint, taskset=args.taskset, episodes=args.episodes,
                                  nthread=args.nthread, seed=args.seed)
-    if args.out:
-        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.out).write_text(json.dumps(result, indent=2) + "\n")
+    out = Path(args.out) if args.out else run_directory(Path(result["checkpoint"])) / "evaluation.json"
+    out.parent.mkdir(parents=True, exist_ok=True)
+    out.write_text(json.dumps(result, indent=2) + "\n")
     if args.json:
         print_json(result)
         return 0
@@ -44,11 +46,22 @@ def evaluate_command(args: argparse.Namespace) -> int:
             continue
         rows += [[split, task["task_id"], *(task[k] for k in keys)] for task in entry["tasks"]]
         rows.append([split, "mean", *(entry["mean"][k] for k in keys)])
-    print(f"{result['algo']} teacher of {tuple(result['group'])}, iteration {result['iteration']}, "
-          f"{result['episodes_per_task']} episodes per task")
+    print(f"{describe(result)}, iteration {result['iteration']}, {result['episodes_per_task']} episodes per task")
     print_table(["split", "task", *keys], rows)
     if result["unseen"]:
         print(f"unseen ({' + '.join(result['unseen']['splits'])}) r2@0.1 = {result['unseen']['mean']['r2@0.1']:.3f}")
-    if args.out:
-        print(f"wrote {args.out}")
+    print(f"wrote {out}")
     return 0
+
+
+def run_directory(checkpoint: Path) -> Path:
+    """RUN_DIR of RUN_DIR/checkpoints/iter_*.pt; a checkpoint elsewhere: its own folder."""
+    return checkpoint.parent.parent if checkpoint.parent.name == "checkpoints" else checkpoint.parent
+
+
+def describe(result: dict) -> str:
+    policy = result.get("policy", "teacher")
+    if policy == "teacher":
+        return f"{result['algo']} teacher of {tuple(result['group'])}"
+    source = f" of {result['teacher_algo']} teachers" if policy == "student" else ""
+    return f"{policy} ({result['algo']}{source}, K = {result['k_future']}) of category '{result['category']}'"

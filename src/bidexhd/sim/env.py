@@ -170,6 +170,15 @@ class BimanualEnv:
         for adr in self._object_qpos:
             qpos[:, adr : adr + 2] += self._rng.uniform(-self.config.object_noise, self.config.object_noise,
                                                         size=(len(env_ids), 2))
+        self._restart(env_ids, qpos)
+
+    def restart_from(self, env_ids: np.ndarray, qpos: np.ndarray) -> dict[str, Tensor]:
+        """Restart envs from full MuJoCo qpos rows instead of the scene's start (a replayed demonstration's first
+        frame: the BC baseline); returns every env's observations."""
+        self._restart(np.asarray(env_ids), np.asarray(qpos, dtype=np.float64))
+        return self._observations()
+
+    def _restart(self, env_ids: np.ndarray, qpos: np.ndarray) -> None:
         self.physics.set_state(env_ids, qpos)
         ids = torch.as_tensor(env_ids, dtype=torch.long, device=self.device)
         rows = torch.cat([ids, ids + self.num_envs])
