@@ -1,10 +1,11 @@
-"""One rank of `test_distributed.py`'s run, started by torchrun: a teacher training with gradients recorded.
+"""One rank of `test_distributed.py`'s runs, started by torchrun: a teacher or student training, recorded.
 
-    torchrun --nproc-per-node 2 tests/distributed_worker.py CONFIG.json RUN_DIR OUT_DIR
+    torchrun --nproc-per-node 2 tests/distributed_worker.py teacher|student CONFIG.json RUN_DIR OUT_DIR
 
-It writes OUT_DIR/rank<R>.pt: the rank's final modules, every gradient skrl's all-reduce saw (before and
-after it), whether each optimiser step applied exactly the all-reduced gradients, and the checkpoints the rank
-wrote. skrl may only be imported after `init_distributed`, so every import of it happens inside `main`.
+It writes OUT_DIR/rank<R>.pt: the rank's final modules, the gradients before and after every gradient
+all-reduce (skrl's for teachers, ours for students), whether each optimiser step applied exactly the
+all-reduced gradients, and the checkpoints the rank wrote. skrl may only be imported after
+`init_distributed`, so every import that reaches it happens inside `main`.
 """
 
 from __future__ import annotations
@@ -14,49 +15,64 @@ import sys
 from pathlib import Path
 
 import torch
+from torch.optim.optimizer import register_optimizer_step_pre_hook
 
-from bidexhd.algorithms.distributed import init_distributed
+from bidexhd.algorithms.distributed import DistributedContext, init_distributed
 
 
-def main(config_file: str, run_dir: str, out_dir: str) -> None:
+def main(kind: str, config_file: str, run_dir: str, out_dir: str) -> None:
     rank = init_distributed("cpu")
     from skrl.models.torch.base import Model
 
-    from bidexhd.algorithms import train_teacher as loop
+    from bidexhd.algorithms import dagger
+    from bidexhd.algorithms import train_teacher as teacher_loop
+    from bidexhd.algorithms.student_config import StudentConfig
     from bidexhd.algorithms.teacher_config import TeacherConfig
+    from bidexhd.algorithms.train_student import train_student
 
-    all_reduce, build_teacher, save_checkpoint = Model.reduce_parameters, loop.build_teacher, loop.save_checkpoint
-    reductions, applied, saves, teachers = [], [], [], []
+    skrl_reduce, our_average = Model.reduce_parameters, DistributedContext.average_gradients
+    build_teacher, checkpoint_modules, save_checkpoint = (teacher_loop.build_teacher, dagger.checkpoint_modules,
+                                                          dagger.save_checkpoint)
+    reductions, applied, saves, watched = [], [], [], []
     reduced_grads: dict[int, torch.Tensor] = {}  # by id of the parameter: the gradient its all-reduce returned
 
-    def recorded_all_reduce(model) -> None:
-        local = [p.grad.detach().clone() for p in model.parameters() if p.grad is not None]
-        all_reduce(model)
-        reduced = [p.grad.detach().clone() for p in model.parameters() if p.grad is not None]
-        reduced_grads.update({id(p): p.grad.detach().clone() for p in model.parameters() if p.grad is not None})
-        reductions.append({"local": local, "reduced": reduced})
+    def grads(module) -> list[torch.Tensor]:
+        return [p.grad.detach().clone() for p in module.parameters() if p.grad is not None]
+
+    def recorded(module, reduce) -> None:
+        local = grads(module)
+        reduce()
+        reductions.append({"local": local, "reduced": grads(module)})
+        reduced_grads.update({id(p): p.grad.detach().clone() for p in module.parameters() if p.grad is not None})
 
     def check_applied(optimizer, args, kwargs) -> None:
-        grads = [p for group in optimizer.param_groups for p in group["params"] if p.grad is not None]
-        applied.append(bool(grads) and all(torch.equal(p.grad, reduced_grads[id(p)]) for p in grads))
+        stepped = [p for group in optimizer.param_groups for p in group["params"] if p.grad is not None]
+        applied.append(bool(stepped) and all(torch.equal(p.grad, reduced_grads[id(p)]) for p in stepped))
 
-    def build_and_watch(*args, **kwargs):
+    def watched_teacher(*args, **kwargs):
         teacher = build_teacher(*args, **kwargs)
-        for modules in teacher.modules.values():
-            modules["optimizer"].register_step_pre_hook(check_applied)
-        teachers.append(teacher)
+        watched.append(teacher.modules)
         return teacher
+
+    def watched_students(*args, **kwargs):
+        watched.append(checkpoint_modules(*args, **kwargs))
+        return watched[-1]
 
     def recorded_save(path, *args, **kwargs):
         saves.append(Path(path).name)
         return save_checkpoint(path, *args, **kwargs)
 
-    Model.reduce_parameters = recorded_all_reduce
-    loop.build_teacher, loop.save_checkpoint = build_and_watch, recorded_save
-    config = TeacherConfig.from_dict(json.loads(Path(config_file).read_text()))
-    loop.train_teacher(config, run_dir, show_progress=False)
-    modules = {uid: {name: module.state_dict() for name, module in named.items()}
-               for uid, named in teachers[0].modules.items()}
+    Model.reduce_parameters = lambda model: recorded(model, lambda: skrl_reduce(model))
+    DistributedContext.average_gradients = lambda ctx, module: recorded(module, lambda: our_average(ctx, module))
+    register_optimizer_step_pre_hook(check_applied)
+    teacher_loop.build_teacher, dagger.checkpoint_modules = watched_teacher, watched_students
+    teacher_loop.save_checkpoint = dagger.save_checkpoint = recorded_save
+    config = json.loads(Path(config_file).read_text())
+    if kind == "teacher":
+        teacher_loop.train_teacher(TeacherConfig.from_dict(config), run_dir, show_progress=False)
+    else:
+        train_student(StudentConfig.from_dict(config), run_dir, show_progress=False)
+    modules = {uid: {name: module.state_dict() for name, module in named.items()} for uid, named in watched[0].items()}
     torch.save({"rank": rank.rank, "world_size": rank.world_size, "modules": modules, "reductions": reductions,
                 "applied": applied, "saves": saves}, Path(out_dir) / f"rank{rank.rank}.pt")
 

@@ -16,6 +16,7 @@ import torch
 
 from bidexhd.algorithms.checkpoint import latest_checkpoint
 from bidexhd.algorithms.distributed import DistributedContext, init_distributed, moment_sums, moments_from_sums
+from test_dagger import student_config
 from test_train_teacher import tiny_config
 
 WORKER = Path(__file__).with_name("distributed_worker.py")
@@ -27,25 +28,27 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.mark.slow
-def test_two_gloo_ranks_average_gradients_and_end_with_identical_weights(tmp_path):
-    # no gradient clip: the step must apply the all-reduced gradient itself, not a rescaled one
-    config = tiny_config(algo="ippo", grad_norm_clip=0.0)
+def train_on_two_ranks(kind: str, config, tmp_path: Path) -> tuple[list[dict], Path]:
+    """Run `config` on two gloo ranks under torchrun; each rank's record (see distributed_worker.py)."""
     (tmp_path / "config.json").write_text(config.to_json())
     run_dir, out = tmp_path / "run", tmp_path / "out"
     out.mkdir()
     command = [sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2", "--master-addr", "127.0.0.1",
-               "--master-port", str(free_port()), str(WORKER), str(tmp_path / "config.json"), str(run_dir), str(out)]
-    done = subprocess.run(command, capture_output=True, text=True, timeout=300, env={**os.environ,
-                                                                                    "OMP_NUM_THREADS": "1"})
+               "--master-port", str(free_port()), str(WORKER), kind, str(tmp_path / "config.json"), str(run_dir),
+               str(out)]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=300,
+                          env={**os.environ, "OMP_NUM_THREADS": "1"})
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
     ranks = [torch.load(out / f"rank{r}.pt", weights_only=True) for r in (0, 1)]
     assert [r["world_size"] for r in ranks] == [2, 2]
+    return ranks, run_dir
 
-    # (b) every all-reduce returns the mean of the two ranks' local gradients, and the ranks' data differ
+
+def assert_gradients_averaged(ranks: list[dict], reductions: int, steps: int) -> None:
+    """(b) every all-reduce returned the mean of the ranks' local gradients (which differ: the ranks saw
+    different data), and every optimiser step applied exactly what it returned."""
     first, second = (r["reductions"] for r in ranks)
-    # 2 iterations × 2 epochs × 2 mini-batches × 2 hands × (policy, value)
-    assert len(first) == len(second) == 2 * 2 * 2 * 2 * 2
+    assert len(first) == len(second) == reductions
     for a, b in zip(first, second, strict=True):
         for local_a, local_b, reduced_a, reduced_b in zip(a["local"], b["local"], a["reduced"], b["reduced"],
                                                           strict=True):
@@ -53,30 +56,61 @@ def test_two_gloo_ranks_average_gradients_and_end_with_identical_weights(tmp_pat
             torch.testing.assert_close(reduced_a, (local_a + local_b) / 2, rtol=1e-5, atol=1e-7)
     assert any(not torch.allclose(x, y) for a, b in zip(first, second, strict=True)
                for x, y in zip(a["local"], b["local"], strict=True))
-    # ... and each optimiser step applied exactly those gradients (2 iterations × 2 epochs × 2 batches × 2 hands)
     for r in ranks:
-        assert len(r["applied"]) == 16 and all(r["applied"])
+        assert len(r["applied"]) == steps and all(r["applied"])
 
-    # (a) identical weights, optimiser moments and observation statistics on both ranks, as rank 0 saved them
+
+def assert_same_modules(ranks: list[dict], run_dir: Path, names: dict[str, tuple[str, ...]]) -> None:
+    """(a) identical weights, buffers and optimiser moments on both ranks, as rank 0's last checkpoint holds them."""
     saved = torch.load(latest_checkpoint(run_dir), weights_only=True)["modules"]
-    for uid in ("left", "right"):
-        for name in ("policy", "value", "observation_preprocessor"):
-            for key, value in ranks[0]["modules"][uid][name].items():
+    for uid, modules in names.items():
+        for name in modules:
+            state = ranks[0]["modules"][uid][name]
+            if name == "optimizer":
+                moments = [r["modules"][uid][name]["state"] for r in ranks]
+                assert moments[0] and all(torch.equal(v, moments[1][i][k]) for i, m in moments[0].items()
+                                          for k, v in m.items())
+                continue
+            for key, value in state.items():
                 assert torch.equal(value, ranks[1]["modules"][uid][name][key]), (uid, name, key)
                 assert torch.equal(value, saved[uid][name][key]), (uid, name, key)
-        moments = [r["modules"][uid]["optimizer"]["state"] for r in ranks]
-        assert moments[0] and all(torch.equal(v, moments[1][i][k]) for i, m in moments[0].items() for k, v in m.items())
-        # the scaler saw both ranks' batches: 1 + 2 updates × 2 mini-batches × 2 ranks × 8 samples
-        assert ranks[0]["modules"][uid]["observation_preprocessor"]["current_count"] == 1 + 2 * 2 * 2 * 8
 
-    # (c) rank 0 alone wrote checkpoints and metrics; the metrics count both ranks' steps and episodes
+
+def assert_rank_zero_wrote_the_run(ranks: list[dict], run_dir: Path) -> None:
+    """(c) rank 0 alone wrote checkpoints and metrics; the metrics count both ranks' steps and episodes (12-step
+    episodes in 16 steps: each of the 2 × 2 envs has finished one by the end)."""
     assert ranks[0]["saves"] == ["iter_0000001.pt", "iter_0000002.pt"] and ranks[1]["saves"] == []
     assert sorted(p.name for p in (run_dir / "checkpoints").iterdir()) == ["iter_0000001.pt", "iter_0000002.pt"]
     with (run_dir / "metrics.csv").open() as f:
         rows = list(csv.DictReader(f))
-    # 12-step episodes in 16 steps: each of the 2 × 2 envs has finished one by the end
     assert [(r["iteration"], r["env_steps"], r["episodes"]) for r in rows] == [("1", "32", "0"), ("2", "64", "4")]
     assert json.loads((run_dir / "config.json").read_text())["world_size"] == 2
+
+
+@pytest.mark.slow
+def test_two_gloo_ranks_train_one_teacher(tmp_path):
+    # no gradient clip: the step must apply the all-reduced gradient itself, not a rescaled one
+    ranks, run_dir = train_on_two_ranks("teacher", tiny_config(algo="ippo", grad_norm_clip=0.0), tmp_path)
+    # reductions: 2 iterations × 2 epochs × 2 mini-batches × 2 hands × (policy, value); a step per hand
+    assert_gradients_averaged(ranks, reductions=2 * 2 * 2 * 2 * 2, steps=2 * 2 * 2 * 2)
+    assert_same_modules(ranks, run_dir, {uid: ("policy", "value", "observation_preprocessor", "optimizer")
+                                         for uid in ("left", "right")})
+    for uid in ("left", "right"):  # the scaler saw both ranks' batches: 1 + 2 updates × 2 mini-batches × 2 × 8
+        assert ranks[0]["modules"][uid]["observation_preprocessor"]["current_count"] == 1 + 2 * 2 * 2 * 8
+    assert_rank_zero_wrote_the_run(ranks, run_dir)
+
+
+@pytest.mark.slow
+def test_two_gloo_ranks_train_one_student(tmp_path):
+    # a clip that never binds, for the same reason (the student loop always clips)
+    config = student_config(grad_norm_clip=1e9, learning_epochs=2, mini_batches=2, rollouts=8)
+    ranks, run_dir = train_on_two_ranks("student", config, tmp_path)
+    # one reduction and one step per mini-batch: 2 iterations × 2 epochs × 2 mini-batches
+    assert_gradients_averaged(ranks, reductions=2 * 2 * 2, steps=2 * 2 * 2)
+    assert_same_modules(ranks, run_dir, {"left": ("policy",), "right": ("policy",), "learner": ("optimizer",)})
+    for side in ("left", "right"):  # the normaliser saw both ranks' steps: 2 iterations × 8 steps × 2 envs × 2
+        assert ranks[0]["modules"][side]["policy"]["norm.count"] == 2 * 8 * 2 * 2
+    assert_rank_zero_wrote_the_run(ranks, run_dir)
 
 
 def test_rank_seeds_differ_and_rank_zero_keeps_the_run_seed():

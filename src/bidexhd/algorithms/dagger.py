@@ -9,6 +9,10 @@ Huber) regression over the iteration's (observation, label) pairs update both st
 
 `action_mse` in metrics.csv is the students' error on the states they visited, measured before each update: the
 imitation gap. r1/r2 come from the episodes the mixed policy finished (the students act in ~1 − p of the steps).
+
+Under torchrun every rank runs this loop with its own `num_envs` envs (`distributed.py`): rank 0's initial
+students are broadcast, gradients are averaged over the ranks before the clip, the normalisers see every rank's
+batch, episodes and metrics are pooled, and only rank 0 writes the run directory.
 """
 
 from __future__ import annotations
@@ -21,6 +25,7 @@ from torch import Tensor, nn
 from tqdm import tqdm
 
 from bidexhd.algorithms.checkpoint import checkpoint_path, restore_modules, save_checkpoint, set_rng_state
+from bidexhd.algorithms.distributed import SINGLE_PROCESS, DistributedContext, init_distributed
 from bidexhd.algorithms.env_adapters import finite
 from bidexhd.algorithms.interrupts import StopRequest
 from bidexhd.algorithms.run_log import EpisodeStats, RunLog, metric_keys
@@ -49,13 +54,15 @@ def imitation_loss(config: StudentConfig, predicted: Tensor, label: Tensor) -> T
 
 
 def imitate(students: nn.ModuleDict, optimizer: torch.optim.Optimizer, observations: Tensor, labels: Tensor,
-            config: StudentConfig, epochs: int, mini_batches: int) -> float:
-    """Regress labels (T, 2N, 22) from student observations (T, 2N, size); the last epoch's mean loss."""
+            config: StudentConfig, epochs: int, mini_batches: int,
+            rank: DistributedContext = SINGLE_PROCESS) -> float:
+    """Regress labels (T, 2N, 22) from student observations (T, 2N, size); the last epoch's mean loss (this
+    rank's). In a distributed run every rank calls it with batches of the same size."""
     per_side = {side: (o.reshape(-1, o.shape[-1]), a.reshape(-1, a.shape[-1]))
                 for side, o, a in zip(("left", "right"), observations.chunk(2, dim=1), labels.chunk(2, dim=1),
                                       strict=True)}
     for side, (obs, _) in per_side.items():
-        students[side].norm.update(obs[:, :students[side].norm.mean.numel()])
+        students[side].norm.update(rank.all_rows(obs[:, :students[side].norm.mean.numel()]))
     samples, losses = per_side["left"][0].shape[0], []
     for _ in range(epochs):
         losses = []
@@ -64,6 +71,7 @@ def imitate(students: nn.ModuleDict, optimizer: torch.optim.Optimizer, observati
                        for side, (obs, act) in per_side.items())
             optimizer.zero_grad(set_to_none=True)
             loss.backward()
+            rank.average_gradients(students)
             nn.utils.clip_grad_norm_(students.parameters(), config.grad_norm_clip)
             optimizer.step()
             losses.append(float(loss.detach()) / 2)
@@ -76,7 +84,9 @@ def run_dagger(config: StudentConfig, run_dir: str | Path, *, resume: bool = Fal
     checkpoint = open_run(run_dir, config, "student", resume)
 
     # ---- set-up: seeds, teachers, env of the category's Train tasks, students ----------------------------
-    _seed_everything(config.seed, config.torch_threads)
+    rank = init_distributed(config.device)  # rank 0 of 1 unless started by torchrun
+    seed = rank.seed(config.seed)  # the ranks explore differently
+    _seed_everything(seed, config.torch_threads)
     runs = load_teacher_runs(config.teachers)
     taskset_path = config.taskset or runs[0].config.taskset
     taskset = TaskSet.load(taskset_path)
@@ -86,18 +96,20 @@ def run_dagger(config: StudentConfig, run_dir: str | Path, *, resume: bool = Fal
         if group not in groups:
             raise ValueError(f"{run.run_dir}: teaches group {group}, not one of category '{config.category}'")
     covered, uncovered = [g for g in groups if g in taught], [g for g in groups if g not in taught]
-    if uncovered:
+    if uncovered and rank.is_main:
         print(f"no teacher for {uncovered}: the student of '{config.category}' distils only {covered}")
     tasks = group_tasks(taskset, covered, "train")
     if not tasks:
         raise ValueError(f"{taskset_path}: the groups {covered} have no Train tasks")
     env_config = shared_env_config(runs, config.seed)
-    env = BimanualEnv(taskset, config.num_envs, nthread=config.nthread, config=env_config, tasks=tasks,
-                      device=config.device)
-    pool = TeacherPool(runs, env)
-    observer = StudentObservations(env, config.k_future, config.num_points, config.point_noise, config.seed)
+    env = BimanualEnv(taskset, config.num_envs, nthread=rank.rollout_threads(config.nthread), config=env_config,
+                      tasks=rank.rank_tasks(tasks, config.num_envs), device=rank.device)
+    with rank.frozen_skrl_agents():
+        pool = TeacherPool(runs, env)
+    observer = StudentObservations(env, config.k_future, config.num_points, config.point_noise, seed)
     students = build_students(PROPRIO_SIZE + 3 * config.k_future, config.num_points, config.hidden_sizes,
-                              config.activation).to(config.device)
+                              config.activation).to(rank.device)
+    rank.broadcast_module(students)
     optimizer = torch.optim.AdamW(students.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
     modules = checkpoint_modules(students, optimizer)
     stats = EpisodeStats(metric_keys(env_config.thresholds), window=max(200, config.num_envs))
@@ -107,10 +119,15 @@ def run_dagger(config: StudentConfig, run_dir: str | Path, *, resume: bool = Fal
         stats.load_state_dict(checkpoint["stats"])
         start, env_steps, wall_before = checkpoint["iteration"], checkpoint["env_steps"], checkpoint["wall_s"]
         set_rng_state(checkpoint["rng"])
-    write_run_config(run_dir, "student", config, env_config, tasks, groups=covered, groups_without_teacher=uncovered,
-                     teachers={"_".join(r.config.group): r.run_dir for r in runs}, teacher_algos=pool.algos)
-    log = RunLog(run_dir, stats.keys, start=start, extra=EXTRA_COLUMNS)
-    coin = torch.Generator().manual_seed(config.seed + start)
+        if rank.rank:  # the checkpoint holds rank 0's generators: the others must not explore as it does
+            _seed_everything(seed + start, None)
+    log = None
+    if rank.is_main:
+        write_run_config(run_dir, "student", config, env_config, tasks, groups=covered,
+                         groups_without_teacher=uncovered, teachers={"_".join(r.config.group): r.run_dir for r in runs},
+                         teacher_algos=pool.algos, world_size=rank.world_size)
+        log = RunLog(run_dir, stats.keys, start=start, extra=EXTRA_COLUMNS)
+    coin = torch.Generator().manual_seed(seed + start)
 
     def save(iteration: int) -> Path:
         return save_checkpoint(checkpoint_path(run_dir, iteration), modules, policy="student", config=config.to_dict(),
@@ -121,14 +138,15 @@ def run_dagger(config: StudentConfig, run_dir: str | Path, *, resume: bool = Fal
 
     # ---- the loop ----------------------------------------------------------------------------------------
     n = env.num_envs
-    obs, _ = env.reset(seed=config.seed + start)
+    obs, _ = env.reset(seed=seed + start)
     t0, completed, saved, interrupted = time.perf_counter(), start, None, False
-    bar = tqdm(total=config.iterations, initial=start, disable=not show_progress, unit="it", dynamic_ncols=True)
+    bar = tqdm(total=config.iterations, initial=start, disable=not (show_progress and rank.is_main), unit="it",
+               dynamic_ncols=True)
     with StopRequest() as stop:
         try:
             for iteration in range(start, config.iterations):
                 began, env_time, blowups, reward_sum = time.perf_counter(), 0.0, 0, 0.0
-                observations, labels, squared_error, expert_steps = [], [], 0.0, 0
+                observations, labels, squared_error, expert_steps, finished = [], [], 0.0, 0, []
                 students.eval()
                 for _ in range(config.rollouts):
                     student_obs = observer.observe()
@@ -144,36 +162,48 @@ def run_dagger(config: StudentConfig, run_dir: str | Path, *, resume: bool = Fal
                     stepped = time.perf_counter()
                     obs, rewards, _, _, info = env.step(executed)
                     env_time += time.perf_counter() - stepped
-                    stats.add(info.get("episode"))
+                    if info.get("episode"):
+                        finished.append(info["episode"])
                     blowups += info["blowups"]
                     reward_sum += float(sum(finite(r).mean() for r in rewards.values()))
                 students.train()
                 train_loss = imitate(students, optimizer, torch.stack(observations), torch.stack(labels), config,
-                                     config.learning_epochs, config.mini_batches)
-                completed, env_steps = iteration + 1, env_steps + n * config.rollouts
+                                     config.learning_epochs, config.mini_batches, rank)
+                for episode in rank.gathered(finished):  # every rank's episodes, so all ranks hold the same stats
+                    stats.add(episode)
+                completed, env_steps = iteration + 1, env_steps + n * config.rollouts * rank.world_size
                 elapsed, means = time.perf_counter() - began, stats.means()
+                # blow-ups and throughputs add up over the ranks, rewards and errors average
+                totals = rank.summed({"blowups": blowups, "env_fps": n * config.rollouts / max(env_time, 1e-9),
+                                      "fps": n * config.rollouts / max(elapsed, 1e-9)})
                 row = {"iteration": completed, "env_steps": env_steps, "wall_s": wall_before + time.perf_counter() - t0,
-                       "episodes": stats.episodes, **means, "mean_reward": reward_sum / config.rollouts,
-                       "blowups": blowups, "env_fps": n * config.rollouts / max(env_time, 1e-9),
-                       "fps": n * config.rollouts / max(elapsed, 1e-9), "action_mse": squared_error / config.rollouts,
-                       "train_loss": train_loss, "expert_share": expert_steps / (n * config.rollouts)}
-                log.row(row, {})
+                       "episodes": stats.episodes, **means, "blowups": int(totals["blowups"]),
+                       "env_fps": totals["env_fps"], "fps": totals["fps"], **rank.averaged(
+                           {"mean_reward": reward_sum / config.rollouts, "action_mse": squared_error / config.rollouts,
+                            "train_loss": train_loss, "expert_share": expert_steps / (n * config.rollouts)})}
+                if log is not None:
+                    log.row(row, {})
                 bar.update(1)
                 bar.set_postfix(fps=f"{row['fps']:.0f}", r1=f"{means['r1@0.1']:.3f}", r2=f"{means['r2@0.1']:.3f}",
                                 mse=f"{row['action_mse']:.4f}", eps=stats.episodes, refresh=False)
-                if config.checkpoint_interval > 0 and completed % config.checkpoint_interval == 0:
+                if rank.is_main and config.checkpoint_interval > 0 and completed % config.checkpoint_interval == 0:
                     saved = save(completed)
-                if stop.requested:
+                if rank.any_rank(stop.requested):
                     interrupted = True
                     break
         except KeyboardInterrupt:
             interrupted = True
         finally:
             bar.close()
-            log.close()
+            if log is not None:
+                log.close()
             env.close()
-    if interrupted:
+    if interrupted and rank.is_main:
         print(f"stopped: checkpoint at iteration {completed}")
-    if saved is None or saved != checkpoint_path(run_dir, completed):
+    if not rank.is_main:
+        saved = checkpoint_path(run_dir, completed)  # rank 0 writes it
+    elif saved is None or saved != checkpoint_path(run_dir, completed):
         saved = save(completed)
+    if not interrupted:  # after an interrupt the ranks may stand at different steps: a barrier could hang
+        rank.barrier()
     return TrainResult(run_dir, saved, completed, env_steps, interrupted, stats.means())

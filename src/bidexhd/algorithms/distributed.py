@@ -18,7 +18,8 @@ from __future__ import annotations
 
 import os
 import sys
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
@@ -113,9 +114,51 @@ class DistributedContext:
         dist.all_gather_object(everyone, items)
         return [item for part in everyone for item in part]
 
+    def all_rows(self, x: torch.Tensor) -> torch.Tensor:
+        """The rows of every rank's `x` (the same shape on every rank), rank 0's first."""
+        if not self.distributed:
+            return x
+        parts = [torch.empty_like(x) for _ in range(self.world_size)]
+        dist.all_gather(parts, x.contiguous())
+        return torch.cat(parts)
+
+    def broadcast_module(self, module: torch.nn.Module) -> None:
+        """Rank 0's parameters and buffers on every rank: each rank built its own from its own seed."""
+        if self.distributed:
+            for tensor in module.state_dict().values():  # views of the module's own storage: updated in place
+                dist.broadcast(tensor, src=0)
+
+    def average_gradients(self, module: torch.nn.Module) -> None:
+        """Each gradient replaced by its mean over the ranks, in one all-reduce (what skrl does for its agents);
+        call it between backward() and the gradient clip."""
+        grads = [p.grad for p in module.parameters() if p.grad is not None]
+        if not self.distributed or not grads:
+            return
+        flat = torch.cat([g.reshape(-1) for g in grads])
+        dist.all_reduce(flat)
+        flat /= self.world_size
+        for grad, mean in zip(grads, flat.split([g.numel() for g in grads]), strict=True):
+            grad.copy_(mean.view_as(grad))
+
     def barrier(self) -> None:
         if self.distributed:
             dist.barrier()
+
+    @contextmanager
+    def frozen_skrl_agents(self) -> Iterator[None]:
+        """Build skrl agents that never learn (a student's teachers, loaded from their checkpoint on every rank)
+        without skrl's start-up broadcast: the ranks may build different numbers of them (only the teachers of
+        the groups their envs run), and mismatched collectives would hang."""
+        if not self.distributed:
+            yield
+            return
+        import skrl
+
+        skrl.config.torch._is_distributed = False
+        try:
+            yield
+        finally:
+            skrl.config.torch._is_distributed = True
 
     def pool_scaler_statistics(self, modules: Mapping[str, Mapping[str, Any]]) -> None:
         """Make every skrl RunningStandardScaler among `modules` learn from the batches of all ranks.
@@ -143,6 +186,9 @@ class DistributedContext:
             mean, var, count = moments_from_sums(sums.to(scaler.running_mean.device))
             scaler._parallel_variance(mean, var, count)
         return args, {**kwargs, "train": False}  # already updated: skrl must not add the local batch again
+
+
+SINGLE_PROCESS = DistributedContext()
 
 
 def moment_sums(batch: torch.Tensor) -> torch.Tensor:
