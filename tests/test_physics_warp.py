@@ -12,6 +12,7 @@ import tempfile
 from dataclasses import replace
 from pathlib import Path
 
+import mujoco
 import numpy as np
 import pytest
 import torch
@@ -28,11 +29,14 @@ from bidexhd.tasks.config import TaskBuildConfig
 from bidexhd.tasks.taskset import TaskSet
 
 GROUP = ("inspect", "shape", "figure")
-STEPS = 40
-# Measured on this rollout (float32 Warp vs float64 MuJoCo, same contacts model); see docs/simulation.md.
-JOINT_TOL = 1e-5  # scaled joint positions ([-1, 1] over each range); measured 1.3e-6
-OBJECT_POS_TOL = 1e-3  # m; measured 1.3e-4 (resting contacts settle a little differently)
-REWARD_TOL = 3e-3  # per step; measured 5.7e-4
+FREE_STEPS, CONTACT_STEPS = 24, 36
+"""`reach_actions`: the hands touch nothing for the first 24 steps (the objects only rest on the table), then
+press on and grasp their objects. Tolerances are about 2-5x what this rollout measured (float32 MuJoCo Warp vs
+float64 MuJoCo, Warp's CPU device; numbers in docs/simulation.md)."""
+FREE_TOL = {"joint": 1e-5, "object": 1e-3, "reward": 3e-3, "contacts": 0.02}  # measured 7e-7, 1.4e-4, 5.8e-4, 0.007
+CONTACT_TOL = {"joint_p95": 0.15, "joint_median": 2e-3, "object": 0.03, "reward_mean": 0.02, "contacts": 0.15}
+# measured: joint p95 0.071, median 1.8e-4 (scaled to [-1, 1]; the max, 0.39, is one finger slipping
+# differently), object 0.014 m, mean reward 0.0085, contact totals 3.6 % and 5.8 % apart
 
 
 @functools.cache
@@ -53,12 +57,15 @@ def taskset() -> TaskSet:
     return TaskSet.load(tiny_taskset_file())
 
 
-def gentle_actions(steps: int, num_envs: int) -> list[dict[str, torch.Tensor]]:
-    """Slow sinusoids around mid-range: fingers and wrists move, objects are touched but not flung."""
-    t = torch.arange(steps, dtype=torch.float32)[:, None, None]
-    phase = torch.linspace(0, 3.0, 22)[None, None, :] + torch.arange(num_envs)[None, :, None]
-    wave = 0.4 * torch.sin(2 * torch.pi * t / 40 + phase)
-    return [{"left": wave[k], "right": -wave[k]} for k in range(steps)]
+def reach_actions(steps: int, num_envs: int) -> list[dict[str, torch.Tensor]]:
+    """Both palms move over their objects and down onto them (wrist slides ±0.5 m over [-1, 1]), then the
+    fingers close: the rollout has hand-object and object-table contacts, not just free motion."""
+    ramp = torch.clamp(torch.arange(steps, dtype=torch.float32) / (0.6 * steps), 0.0, 1.0)[:, None, None]
+    close = torch.clamp(torch.arange(steps, dtype=torch.float32) / steps * 3 - 1.5, 0.0, 1.0)[:, None, None]
+    wrist = torch.tensor([0.2, 0.4, -0.36, 0.0, 0.0, 0.0])
+    left = torch.cat([ramp * wrist, close * 0.6 * torch.ones(16)], dim=2).expand(steps, num_envs, 22)
+    right = torch.cat([ramp * wrist * torch.tensor([-1.0, 1, 1, 1, 1, 1]), close * 0.6 * torch.ones(16)], dim=2)
+    return [{"left": left[k], "right": right[k].expand(num_envs, 22)} for k in range(steps)]
 
 
 def test_batched_scene_keeps_the_cpu_layout_and_marks_absent_pieces(taskset):
@@ -79,6 +86,7 @@ def test_batched_scene_keeps_the_cpu_layout_and_marks_absent_pieces(taskset):
     assert all(m.ngeom == model.ngeom and m.nmesh == model.nmesh for m in batched.row_models)
 
 
+@pytest.mark.slow
 def test_device_model_holds_one_row_per_task(taskset):
     from bidexhd.sim.physics_warp import per_world_model
 
@@ -99,26 +107,48 @@ def warp_env(taskset):
     env.close()
 
 
+def cpu_contact_counts(env: BimanualEnv) -> list[int]:
+    counts = []
+    for world, model in enumerate(env.physics.models):
+        data = mujoco.MjData(model)
+        mujoco.mj_setState(model, data, env.physics.state[world], mujoco.mjtState.mjSTATE_FULLPHYSICS)
+        mujoco.mj_forward(model, data)
+        counts.append(data.ncon)
+    return counts
+
+
 @pytest.mark.slow
 def test_cpu_and_warp_rollouts_agree(taskset, warp_env):
     cpu = BimanualEnv(taskset, 2, tasks=taskset.tasks, nthread=1)
-    joints_diff, object_diff, reward_diff = [], [], []
     obs_cpu, _ = cpu.reset(seed=0)
     obs_warp, _ = warp_env.reset(seed=0)
     assert torch.allclose(obs_cpu["left"], obs_warp["left"], atol=1e-5)
-    for actions in gentle_actions(STEPS, 2):
+    joints, objects, rewards, contacts = [], [], [], []
+    for actions in reach_actions(FREE_STEPS + CONTACT_STEPS, 2):
         _, reward_cpu, term_cpu, _, _ = cpu.step(actions)
         _, reward_warp, term_warp, _, _ = warp_env.step(actions)
         assert not term_cpu["left"].any() and not term_warp["left"].any()
         q_cpu, q_warp = cpu.quantities(), warp_env.quantities()
-        joints_diff.append((q_cpu["joint_pos_scaled"] - q_warp["joint_pos_scaled"]).abs().max().item())
-        object_diff.append((q_cpu["obj_pos"] - q_warp["obj_pos"]).abs().max().item())
-        reward_diff.append(max((reward_cpu[s] - reward_warp[s]).abs().max().item() for s in ("left", "right")))
+        joints.append((q_cpu["joint_pos_scaled"] - q_warp["joint_pos_scaled"]).abs())
+        objects.append(torch.linalg.vector_norm(q_cpu["obj_pos"] - q_warp["obj_pos"], dim=1))
+        rewards.append(torch.cat([(reward_cpu[s] - reward_warp[s]).abs() for s in ("left", "right")]))
+        contacts.append([cpu_contact_counts(cpu), warp_env.physics.contact_counts().tolist()])
     cpu.close()
-    print(f"max |Δ| joints {max(joints_diff):.2e}, object pos {max(object_diff):.2e} m, reward {max(reward_diff):.2e}")
-    assert max(joints_diff) < JOINT_TOL
-    assert max(object_diff) < OBJECT_POS_TOL
-    assert max(reward_diff) < REWARD_TOL
+    joints, objects, rewards = torch.stack(joints), torch.stack(objects), torch.stack(rewards)
+    contacts = np.array(contacts)  # (steps, engine, world)
+
+    def contact_gap(steps: slice) -> float:
+        totals = contacts[steps].sum(0)
+        return float((np.abs(totals[0] - totals[1]) / totals[0]).max())
+
+    free, touch = slice(0, FREE_STEPS), slice(FREE_STEPS, None)
+    assert joints[free].max() < FREE_TOL["joint"] and objects[free].max() < FREE_TOL["object"]
+    assert rewards[free].max() < FREE_TOL["reward"] and contact_gap(free) < FREE_TOL["contacts"]
+    assert contacts[touch, 0].sum(1).mean() > 1.5 * contacts[free, 0].sum(1).mean()  # the hands do touch (2x)
+    assert joints[touch].flatten().quantile(0.95) < CONTACT_TOL["joint_p95"]
+    assert joints[touch].median() < CONTACT_TOL["joint_median"]
+    assert objects[touch].max() < CONTACT_TOL["object"] and rewards[touch].mean() < CONTACT_TOL["reward_mean"]
+    assert contact_gap(touch) < CONTACT_TOL["contacts"]
 
 
 @pytest.mark.slow

@@ -147,6 +147,11 @@ class WarpPhysics:
                 f"this run has nconmax={self.nconmax}, njmax={self.njmax} per world. Raise EnvConfig.warp.nconmax / "
                 "njmax (e.g. --env warp.nconmax=512) or WarpConfig.contacts_per_pair.")
 
+    def contact_counts(self) -> Tensor:
+        """(num_envs,) contacts each world had in its last substep (sizing and diagnostics)."""
+        active = wp.to_torch(self.data.contact.worldid)[: int(wp.to_torch(self.data.nacon)[0])]
+        return torch.bincount(active.long(), minlength=self.num_envs)
+
     def set_state(self, env_ids: np.ndarray | Tensor, qpos: np.ndarray | Tensor,
                   qvel: np.ndarray | Tensor | None = None) -> None:
         """Put worlds at a configuration (time 0, zero velocity unless given) and refresh their sensors."""
