@@ -79,6 +79,9 @@ def student_config_from_args(args: argparse.Namespace):
 
 
 def student_command(args: argparse.Namespace) -> int:
+    from bidexhd.algorithms.distributed import init_distributed
+
+    rank = init_distributed(args.device)  # under torchrun: the process group, before anything imports skrl
     from bidexhd.algorithms.train_student import resume_student_config, train_student
 
     config = student_config_from_args(args)
@@ -86,7 +89,10 @@ def student_command(args: argparse.Namespace) -> int:
     if args.resume:
         config = _resumed(out, resume_student_config(out, iterations=args.iterations,
                                                      checkpoint_interval=args.checkpoint_interval), config)
-    return report(train_student(config, out, resume=args.resume, show_progress=not args.no_progress), args.json)
+    result = train_student(config, out, resume=args.resume, show_progress=not args.no_progress)
+    if not rank.is_main:  # rank 0 reports for the whole run
+        return 130 if result.interrupted else 0
+    return report(result, args.json)
 
 
 def _resumed(out: Path, saved, config):
