@@ -49,6 +49,8 @@ class ReproduceConfig:
     """Student head widths after the PointNet embedding."""
     student_checkpoint_interval: int = 100
     """Iterations between student checkpoints."""
+    student_points: int = 512
+    """Points per object cloud (paper: 512); the student's cost grows with it."""
     bc: bool = True
     """Train the BC baseline of every category."""
     eval_episodes: int = 4

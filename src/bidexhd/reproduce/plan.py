@@ -62,7 +62,8 @@ def build_plan(config: ReproduceConfig, out: str | Path, groups: tuple[Group, ..
             if ablation == "none":
                 teacher_dirs[group, algo] = run_dir
     student = {**common, "num_envs": config.student_num_envs, "iterations": config.student_iterations,
-               "hidden_sizes": config.student_net, "checkpoint_interval": config.student_checkpoint_interval}
+               "hidden_sizes": config.student_net, "checkpoint_interval": config.student_checkpoint_interval,
+               "num_points": config.student_points}
     for category in sorted({g[0] for g in groups}):
         members = [g for g in groups if g[0] == category]
         for teacher_algo in config.student_teacher_algos:
@@ -75,8 +76,8 @@ def build_plan(config: ReproduceConfig, out: str | Path, groups: tuple[Group, ..
                 stages.append(_evaluation(f"student/{name}", run_dir, config))
         if config.bc:
             run_dir = out / "bc" / category
-            stages.append(Stage(f"bc/{category}", "bc", run_dir, {**student, "category": category,
-                                                                  "groups": tuple(members)}))
+            stages.append(Stage(f"bc/{category}", "bc", run_dir, {
+                **student, "category": category, "groups": tuple(members), "env_overrides": config.env_overrides}))
             stages.append(_evaluation(f"bc/{category}", run_dir, config))
     runs = [str(s.run_dir) for s in stages if s.kind in ("teacher", "student", "bc")]
     stages.append(Stage("report", "report", out / "report", {"runs": runs, "rollouts": config.rollouts,

@@ -28,6 +28,7 @@ class QuickstartBudget:
     student_iterations: int
     student_envs: int
     student_net: tuple[int, ...]
+    student_points: int = 512
     eval_episodes: int
     episode_length: int | None = None
     """EnvConfig.episode_length override (None: the default 300 control steps)."""
@@ -35,13 +36,16 @@ class QuickstartBudget:
 
 
 BUDGETS = {
-    # sized on the 2-core development machine (README, "Quick start"): about 20 minutes in all
-    "small": QuickstartBudget(name="small", teacher_iterations=800, teacher_envs=64, teacher_net=(256, 256, 128),
-                              student_iterations=120, student_envs=32, student_net=(256, 256), eval_episodes=2),
+    # sized on the 2-core development machine (README, "Quick start"): about 20 minutes in all. A student
+    # iteration of 32 envs × 512 points took 33 s there, hence 16 envs × 128 points
+    "small": QuickstartBudget(name="small", teacher_iterations=600, teacher_envs=64, teacher_net=(256, 256, 128),
+                              student_iterations=40, student_envs=16, student_net=(256, 256), student_points=128,
+                              eval_episodes=2),
     # seconds: for the end-to-end test; its numbers mean nothing
     "tiny": QuickstartBudget(name="tiny", group=("pour", "vessel", "vessel"), pairs=4, teacher_iterations=2,
                              teacher_envs=2, teacher_net=(16, 16), student_iterations=1, student_envs=2,
-                             student_net=(16, 16), eval_episodes=1, episode_length=12, rollouts=1),
+                             student_net=(16, 16), student_points=32, eval_episodes=1, episode_length=12,
+                             rollouts=1),
 }
 
 
@@ -52,7 +56,8 @@ def quickstart_config(budget: QuickstartBudget, taskset: str | Path) -> Reproduc
         teacher_iterations=budget.teacher_iterations, teacher_net=budget.teacher_net,
         teacher_checkpoint_interval=max(1, budget.teacher_iterations // 4), student_teacher_algos=("ippo",),
         k_values=(5,), student_num_envs=budget.student_envs, student_iterations=budget.student_iterations,
-        student_net=budget.student_net, student_checkpoint_interval=max(1, budget.student_iterations // 4), bc=False,
+        student_net=budget.student_net, student_points=budget.student_points,
+        student_checkpoint_interval=max(1, budget.student_iterations // 4), bc=False,
         eval_episodes=budget.eval_episodes, rollouts=budget.rollouts,
         env_overrides={"episode_length": budget.episode_length} if budget.episode_length else {})
 

@@ -1,0 +1,105 @@
+"""The reproduction plan: its stages, done-markers, resuming after an interruption; the quickstart end to end."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import replace
+
+import pytest
+
+from bidexhd.cli.main import main
+from bidexhd.reproduce.config import PRESETS, preset
+from bidexhd.reproduce.plan import build_plan, check_same_config, is_done, run_plan
+
+GROUPS = (("lift", "utensil", "shape"), ("lift", "vessel", "figure"), ("pour", "vessel", "vessel"))
+
+
+def test_the_paper_plan_has_every_table1_row_and_students_after_their_teachers(tmp_path):
+    stages = build_plan(PRESETS["paper"], tmp_path, groups=GROUPS)
+    names = [s.name for s in stages]
+    trained = [s for s in stages if s.kind in ("teacher", "student", "bc")]
+    assert len([s for s in trained if s.kind == "teacher"]) == 3 * 5  # 5 teacher rows per group
+    assert sorted(s.name for s in trained if s.kind == "student") == [
+        f"student/{c}-{a}-k{k}" for c in ("lift", "pour") for a, k in
+        [("ippo", 0), ("ippo", 1), ("ippo", 2), ("ippo", 5), ("ppo", 5)]]
+    assert sorted(s.name for s in trained if s.kind == "bc") == ["bc/lift", "bc/pour"]
+    for stage in trained:  # every trained run is evaluated right after it
+        assert names[names.index(stage.name) + 1] == f"evaluate/{stage.name}"
+    lift = next(s for s in stages if s.name == "student/lift-ppo-k5")
+    assert lift.settings["teachers"] == tuple(str(tmp_path / "teachers" / f"{'_'.join(g)}-ppo-none")
+                                              for g in GROUPS[:2])
+    for teacher in lift.settings["teachers"]:
+        assert names.index(f"teacher/{teacher.rsplit('/', 1)[1]}") < names.index(lift.name)
+    teacher = stages[0].settings
+    assert (teacher["num_envs"], teacher["hidden_sizes"]) == (15000, (1024, 1024, 512, 512))
+    assert lift.settings["num_envs"] == 5000 and lift.settings["num_points"] == 512
+    report = stages[-1]
+    assert report.kind == "report" and report.settings["runs"] == [str(s.run_dir) for s in trained]
+    assert PRESETS["cpu"].teacher_num_envs == 64 and "cpu" in preset("cpu").name
+
+
+def test_run_plan_marks_stages_done_and_resumes_after_an_interruption(tmp_path, capsys):
+    config = replace(PRESETS["cpu"], groups=GROUPS[:1], teacher_rows=(("ippo", "none"),),
+                     student_teacher_algos=("ippo",), k_values=(5,), bc=False)
+    stages = build_plan(config, tmp_path)
+    assert [s.kind for s in stages] == ["teacher", "evaluate", "student", "evaluate", "report"]
+    calls, interrupt = [], {"student"}
+
+    def runner(stage, show_progress):
+        calls.append(stage.name)
+        return stage.kind not in interrupt  # the student stage is "interrupted" on the first pass
+
+    runners = dict.fromkeys(("teacher", "student", "bc", "evaluate", "report"), runner)
+    assert run_plan(stages, tmp_path, runners, show_progress=False) is False
+    assert calls == [s.name for s in stages[:3]]
+    assert [is_done(tmp_path, s) for s in stages] == [True, True, False, False, False]
+    assert "interrupted in student/lift-ippo-k5" in capsys.readouterr().out
+    calls.clear()
+    interrupt.clear()
+    assert run_plan(stages, tmp_path, runners, show_progress=False) is True
+    assert calls == [s.name for s in stages[2:]]  # finished stages are not run again
+    printed = capsys.readouterr().out
+    assert "[1/5] teacher/lift_utensil_shape-ippo-none: done already" in printed and "[5/5] report" in printed
+    marker = json.loads((tmp_path / "done" / "student__lift-ippo-k5.json").read_text())
+    assert marker["stage"] == "student/lift-ippo-k5" and marker["wall_s"] >= 0
+
+
+def test_a_plan_folder_refuses_another_configuration(tmp_path):
+    check_same_config(tmp_path, PRESETS["cpu"])
+    check_same_config(tmp_path, PRESETS["cpu"])  # the same one resumes
+    with pytest.raises(ValueError, match="teacher_iterations"):
+        check_same_config(tmp_path, replace(PRESETS["cpu"], teacher_iterations=1))
+    with pytest.raises(ValueError, match="students need"):
+        replace(PRESETS["cpu"], teacher_rows=(("ppo", "none"),))
+
+
+def test_reproduce_dry_run_lists_the_stages(tmp_path, capsys):
+    from test_train_teacher import tiny_taskset_file
+
+    assert main(["reproduce", "--config", "cpu", "--taskset", str(tiny_taskset_file()), "--out", str(tmp_path),
+                 "--dry-run"]) == 0
+    printed = capsys.readouterr().out
+    assert "teacher/pour_vessel_vessel-ippo-no-bonus" in printed and "bc/pour" in printed and "report" in printed
+    assert not (tmp_path / "done").exists()
+
+
+@pytest.mark.slow
+def test_tiny_quickstart_runs_the_whole_pipeline_and_resumes(tmp_path, capsys):
+    out = tmp_path / "quickstart"
+    assert main(["quickstart", "--budget", "tiny", "--out", str(out), "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    for index, stage in enumerate(["tasks", "validate", "teacher/", "evaluate/teacher/", "student/",
+                                   "evaluate/student/", "report"], start=1):
+        assert f"[{index}/7] {stage}" in printed
+    html = out / "report" / "report.html"
+    assert f"report: {html}" in printed and html.is_file()
+    markdown = (out / "report" / "report.md").read_text()
+    assert "Quickstart budget 'tiny'" in markdown
+    table1 = markdown.split("**Table 1")[1].split("*Each cell")[0]
+    ippo = next(line for line in table1.splitlines() if line.startswith("| BiDexHD-IPPO |"))
+    dagger = next(line for line in table1.splitlines() if line.startswith("| BiDexHD-IPPO+DAgger |"))
+    assert "not run" not in ippo and "not run" not in dagger
+    assert next(line for line in table1.splitlines() if line.startswith("| BC |")).count("not run") == 6
+    assert 'src="data:image/gif;base64,' in html.read_text()
+    assert main(["quickstart", "--budget", "tiny", "--out", str(out), "--no-progress"]) == 0
+    assert capsys.readouterr().out.count("done already") == 7
