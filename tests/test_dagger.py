@@ -109,9 +109,11 @@ def test_teachers_must_share_the_env_configuration_and_one_group_each(tmp_path):
         train_student(student_config(category="lift"), tmp_path, show_progress=False)
 
 
-def test_evaluate_accepts_student_checkpoints_and_writes_next_to_the_run(tmp_path):
+def test_cli_trains_a_student_and_evaluate_accepts_it_writing_next_to_the_run(tmp_path):
     run = tmp_path / "student"
-    train_student(student_config(iterations=1, k_future=2), run, show_progress=False)
+    assert main(["train", "student", "--category", "pour", "--teachers", teacher_run(), "--taskset",
+                 str(tiny_taskset_file()), "--k-future", "2", "--num-points", "32", "--net", "tiny", "--num-envs", "2",
+                 "--iterations", "1", "--nthread", "1", "--out", str(run), "--no-progress"]) == 0
     assert main(["evaluate", "--checkpoint", str(run), "--episodes", "1", "--nthread", "1"]) == 0
     result = json.loads((run / "evaluation.json").read_text())
     assert result["policy"] == "student" and result["algo"] == "dagger" and result["teacher_algo"] == "ippo"

@@ -68,8 +68,8 @@ def evaluate_student(path: Path, payload: dict[str, Any], *, taskset: str | Path
 
     splits, unseen = evaluate_splits({s: group_tasks(loaded, groups, s) for s in SPLITS}, run_split,
                                      env_config.thresholds, episodes, f"category '{config.category}' ({groups})")
-    algo = {"student": {"algo": "dagger", "teacher_algo": "+".join(payload["teacher_algos"])},
-            "bc": {"algo": "bc"}}[kind]
+    algo = ({"algo": "dagger", "teacher_algo": "+".join(payload["teacher_algos"])} if kind == "student"
+            else {"algo": "bc"})
     return {"schema_version": SCHEMA_VERSION, "policy": kind, "checkpoint": str(path),
             "iteration": payload["iteration"], "env_steps": payload["env_steps"], "category": config.category,
             "groups": [list(g) for g in groups], "k_future": config.k_future, **algo, "taskset": taskset_path,

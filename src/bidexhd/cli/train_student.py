@@ -5,7 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from bidexhd.cli.output import print_json
+from bidexhd.cli.output import parse_group, print_json
+from bidexhd.cli.tasks import DEFAULT_TASKSET
 
 
 def parse_widths(text: str) -> tuple[int, ...]:
@@ -62,6 +63,24 @@ def register(commands: argparse._SubParsersAction) -> None:
                          help="chance that an env executes its teacher's action at a step (paper: 0.05)")
     student.set_defaults(handler=student_command)
 
+    bc = commands.add_parser(
+        "bc", help="behaviour cloning from replayed demonstrations (the paper's BC baseline)",
+        description="Retarget a category's Train demonstrations, replay the joint trajectories in the simulator to "
+                    "collect (observation, action) pairs (RUN_DIR/bc_dataset.npz), and clone them; the run directory "
+                    "has the students' layout and `bidexhd evaluate` accepts it.")
+    _common(bc)
+    bc.add_argument("--taskset", default=DEFAULT_TASKSET, help="task-set file (`bidexhd tasks build`)")
+    bc.add_argument("--group", dest="groups", type=parse_group, action="append", default=[],
+                    help='restrict to this sub-task group, e.g. "(lift, vessel, figure)"; repeatable')
+    bc.add_argument("--settle-steps", type=int, default=25, help="steps the replay holds the first frame")
+    bc.add_argument("--rollouts", type=int, default=8,
+                    help="control steps of the BC policy per iteration that measure r1/r2 (0: none)")
+    bc.add_argument("--batch-size", type=int, default=256, help="samples per side per gradient step")
+    bc.add_argument("--loss", choices=("mse", "huber"), default="mse")
+    bc.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
+                    help="EnvConfig override, e.g. episode_length=200; repeatable")
+    bc.set_defaults(handler=bc_command)
+
 
 def student_config_from_args(args: argparse.Namespace):
     from bidexhd.algorithms.student_config import StudentConfig
@@ -93,6 +112,34 @@ def student_command(args: argparse.Namespace) -> int:
     if not rank.is_main:  # rank 0 reports for the whole run
         return 130 if result.interrupted else 0
     return report(result, args.json)
+
+
+def bc_config_from_args(args: argparse.Namespace):
+    from bidexhd.algorithms.bc_config import BCConfig
+    from bidexhd.algorithms.teacher_config import parse_override
+
+    defaults = BCConfig()
+    return BCConfig(
+        category=args.category, groups=tuple(args.groups), taskset=args.taskset, k_future=args.k_future,
+        num_points=args.num_points, point_noise=args.point_noise, settle_steps=args.settle_steps,
+        env_overrides=dict(parse_override(text) for text in args.env), num_envs=args.num_envs, rollouts=args.rollouts,
+        nthread=args.nthread, iterations=args.iterations if args.iterations is not None else defaults.iterations,
+        batch_size=args.batch_size, loss=args.loss,
+        hidden_sizes=parse_widths(args.net) if isinstance(args.net, str) else args.net,
+        checkpoint_interval=(args.checkpoint_interval if args.checkpoint_interval is not None
+                             else defaults.checkpoint_interval),
+        seed=args.seed, device=args.device, torch_threads=args.torch_threads or None)
+
+
+def bc_command(args: argparse.Namespace) -> int:
+    from bidexhd.algorithms.train_bc import resume_bc_config, train_bc
+
+    config = bc_config_from_args(args)
+    out = Path(args.out or f"runs/bc/{config.category}-k{config.k_future}-s{config.seed}")
+    if args.resume:
+        config = _resumed(out, resume_bc_config(out, iterations=args.iterations,
+                                                checkpoint_interval=args.checkpoint_interval), config)
+    return report(train_bc(config, out, resume=args.resume, show_progress=not args.no_progress), args.json)
 
 
 def _resumed(out: Path, saved, config):
