@@ -1,11 +1,13 @@
-"""One rank of `test_distributed.py`'s runs, started by torchrun: a teacher or student training, recorded.
+"""One rank of `test_distributed.py`'s runs, started by torchrun: a teacher or student training, recorded,
+or the collectives of `DistributedContext` on their own.
 
     torchrun --nproc-per-node 2 tests/distributed_worker.py teacher|student CONFIG.json RUN_DIR OUT_DIR
+    torchrun --nproc-per-node 2 tests/distributed_worker.py collectives OUT_DIR
 
-It writes OUT_DIR/rank<R>.pt: the rank's final modules, the gradients before and after every gradient
+A training writes OUT_DIR/rank<R>.pt: the rank's final modules, the gradients before and after every gradient
 all-reduce (skrl's for teachers, ours for students), whether each optimiser step applied exactly the
 all-reduced gradients, and the checkpoints the rank wrote. skrl may only be imported after
-`init_distributed`, so every import that reaches it happens inside `main`.
+`init_distributed`, so every import that reaches it happens inside `train`.
 """
 
 from __future__ import annotations
@@ -20,8 +22,29 @@ from torch.optim.optimizer import register_optimizer_step_pre_hook
 from bidexhd.algorithms.distributed import DistributedContext, init_distributed
 
 
-def main(kind: str, config_file: str, run_dir: str, out_dir: str) -> None:
-    rank = init_distributed("cpu")
+def collectives(rank: DistributedContext, out_dir: str) -> None:
+    """Each collective with rank-dependent inputs; rank r contributes r (or r + 1)."""
+    r = rank.rank
+    linear = torch.nn.Linear(3, 2)
+    with torch.no_grad():
+        linear.weight.fill_(r)
+    rank.broadcast_module(linear)
+    linear.weight.grad = torch.full_like(linear.weight, float(r))
+    rank.average_gradients(linear)
+    try:
+        rank.check_same("the iteration to start from", r)
+        disagreement = ""
+    except RuntimeError as error:
+        disagreement = str(error)
+    rank.check_same("the seed", 5)  # agreeing ranks pass
+    torch.save({"summed": rank.summed({"a": r + 1, "terms": {"left": 2.0 * r}}),
+                "averaged": rank.averaged({"a": r + 1}), "gathered": rank.gathered([f"episode of rank {r}"]),
+                "rows": rank.all_rows(torch.full((2, 3), r)), "any": [rank.any_rank(r == 1), rank.any_rank(False)],
+                "weight": linear.weight.detach(), "grad": linear.weight.grad, "disagreement": disagreement},
+               Path(out_dir) / f"rank{r}.pt")
+
+
+def train(rank: DistributedContext, kind: str, config_file: str, run_dir: str, out_dir: str) -> None:
     from skrl.models.torch.base import Model
 
     from bidexhd.algorithms import dagger
@@ -78,4 +101,8 @@ def main(kind: str, config_file: str, run_dir: str, out_dir: str) -> None:
 
 
 if __name__ == "__main__":
-    main(*sys.argv[1:])
+    rank = init_distributed("cpu")
+    if sys.argv[1] == "collectives":
+        collectives(rank, *sys.argv[2:])
+    else:
+        train(rank, *sys.argv[1:])

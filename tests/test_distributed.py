@@ -28,20 +28,35 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-def train_on_two_ranks(kind: str, config, tmp_path: Path) -> tuple[list[dict], Path]:
-    """Run `config` on two gloo ranks under torchrun; each rank's record (see distributed_worker.py)."""
-    (tmp_path / "config.json").write_text(config.to_json())
-    run_dir, out = tmp_path / "run", tmp_path / "out"
+def on_two_ranks(out: Path, *args: str) -> list[dict]:
+    """distributed_worker.py with `args` on two gloo ranks under torchrun; what each rank saved in `out`."""
     out.mkdir()
     command = [sys.executable, "-m", "torch.distributed.run", "--nproc-per-node", "2", "--master-addr", "127.0.0.1",
-               "--master-port", str(free_port()), str(WORKER), kind, str(tmp_path / "config.json"), str(run_dir),
-               str(out)]
+               "--master-port", str(free_port()), str(WORKER), *args]
     done = subprocess.run(command, capture_output=True, text=True, timeout=300,
                           env={**os.environ, "OMP_NUM_THREADS": "1"})
     assert done.returncode == 0, done.stdout[-3000:] + done.stderr[-3000:]
-    ranks = [torch.load(out / f"rank{r}.pt", weights_only=True) for r in (0, 1)]
+    return [torch.load(out / f"rank{r}.pt", weights_only=True) for r in (0, 1)]
+
+
+def train_on_two_ranks(kind: str, config, tmp_path: Path) -> tuple[list[dict], Path]:
+    (tmp_path / "config.json").write_text(config.to_json())
+    run_dir, out = tmp_path / "run", tmp_path / "out"
+    ranks = on_two_ranks(out, kind, str(tmp_path / "config.json"), str(run_dir), str(out))
     assert [r["world_size"] for r in ranks] == [2, 2]
     return ranks, run_dir
+
+
+@pytest.mark.slow
+def test_collectives_pool_over_two_gloo_ranks(tmp_path):
+    ranks = on_two_ranks(tmp_path / "out", "collectives", str(tmp_path / "out"))
+    for r in ranks:  # the same answers on both ranks
+        assert r["summed"] == {"a": 3.0, "terms": {"left": 2.0}} and r["averaged"] == {"a": 1.5}
+        assert r["gathered"] == ["episode of rank 0", "episode of rank 1"] and r["any"] == [True, False]
+        assert torch.equal(r["rows"], torch.tensor([[0] * 3] * 2 + [[1] * 3] * 2))
+        assert torch.equal(r["weight"], torch.zeros(2, 3))  # rank 0's weights
+        assert torch.equal(r["grad"], torch.full((2, 3), 0.5))  # the mean of 0 and 1
+        assert "disagree on the iteration to start from (0 to 1)" in r["disagreement"]
 
 
 def assert_gradients_averaged(ranks: list[dict], reductions: int, steps: int) -> None:

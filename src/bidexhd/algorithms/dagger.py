@@ -24,7 +24,7 @@ import torch
 from torch import Tensor, nn
 from tqdm import tqdm
 
-from bidexhd.algorithms.checkpoint import checkpoint_path, restore_modules, save_checkpoint, set_rng_state
+from bidexhd.algorithms.checkpoint import checkpoint_path, save_checkpoint
 from bidexhd.algorithms.distributed import SINGLE_PROCESS, DistributedContext, init_distributed
 from bidexhd.algorithms.env_adapters import finite
 from bidexhd.algorithms.interrupts import StopRequest
@@ -36,6 +36,7 @@ from bidexhd.algorithms.student_run import (
     checkpoint_modules,
     group_tasks,
     open_run,
+    restore_run,
     write_run_config,
 )
 from bidexhd.algorithms.teacher_pool import TeacherPool, load_teacher_runs, shared_env_config
@@ -113,14 +114,10 @@ def run_dagger(config: StudentConfig, run_dir: str | Path, *, resume: bool = Fal
     optimizer = torch.optim.AdamW(students.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
     modules = checkpoint_modules(students, optimizer)
     stats = EpisodeStats(metric_keys(env_config.thresholds), window=max(200, config.num_envs))
-    start, env_steps, wall_before = 0, 0, 0.0
-    if checkpoint is not None:
-        restore_modules(modules, checkpoint["modules"])
-        stats.load_state_dict(checkpoint["stats"])
-        start, env_steps, wall_before = checkpoint["iteration"], checkpoint["env_steps"], checkpoint["wall_s"]
-        set_rng_state(checkpoint["rng"])
-        if rank.rank:  # the checkpoint holds rank 0's generators: the others must not explore as it does
-            _seed_everything(seed + start, None)
+    start, env_steps, wall_before = restore_run(checkpoint, modules, stats)
+    if checkpoint is not None and rank.rank:  # the checkpoint holds rank 0's generators: explore differently
+        _seed_everything(seed + start, None)
+    rank.check_same("the iteration to start from", start)
     log = None
     if rank.is_main:
         write_run_config(run_dir, "student", config, env_config, tasks, groups=covered,

@@ -106,6 +106,18 @@ class DistributedContext:
         the others wait forever in the next all-reduce."""
         return bool(self.summed({"flag": float(flag)})["flag"]) if self.distributed else flag
 
+    def check_same(self, what: str, value: int) -> None:
+        """Raise on every rank unless all ranks hold the same `value`: a rank that resumed from another
+        iteration than the others would make them wait for each other forever."""
+        if not self.distributed:
+            return
+        extremes = torch.tensor([value, -value], dtype=torch.float64, device=self._collective_device())
+        dist.all_reduce(extremes, op=dist.ReduceOp.MAX)
+        high, low = int(extremes[0]), -int(extremes[1])
+        if high != low:
+            raise RuntimeError(f"the ranks disagree on {what} ({low} to {high}): every node must see the same run "
+                               "directory (--out on a shared filesystem) to resume from its checkpoint")
+
     def gathered(self, items: list[T]) -> list[T]:
         """Every rank's items, rank 0's first, on every rank (small picklable objects: finished episodes)."""
         if not self.distributed:
