@@ -1,4 +1,5 @@
-"""Typed configuration of one student run: DAgger distillation of a category's teachers (paper §4.4, appendix C)."""
+"""Typed configurations of the point-cloud policies: `StudentConfig` (DAgger distillation of a category's teachers,
+paper §4.4 and appendix C) on top of `ImitationConfig`, which it shares with the BC baseline (`bc_config.py`)."""
 
 from __future__ import annotations
 
@@ -13,37 +14,25 @@ STUDENT_NETS = {"paper": (1024, 1024, 512, 512, 512, 256, 256), "cpu": (512, 512
 
 
 @dataclass(kw_only=True)
-class StudentConfig:
+class ImitationConfig:
+    """What students and the BC baseline share: the category, the observation, the network and the regression."""
+
     category: str = "lift"
-    """Task category (the verb); the student runs every Train task of the category's groups that have a teacher."""
-    teachers: tuple[str, ...] = ()
-    """Teacher run directories (`bidexhd train teacher`), one per sub-task group; each env is labelled by the
-    teacher of its task's group. All must share one env configuration."""
+    """Task category (the verb) whose Train tasks the policy learns."""
     k_future: int = 5
     """Future object positions in the observation (paper: K ∈ {0, 1, 2, 5}, 5 by default; 0 masks the input)."""
     num_points: int = 512
     """Points P per object cloud, drawn each step from the 4096 pre-sampled surface points (paper: 512)."""
     point_noise: float = 0.002
     """Std (m) of the Gaussian noise on every cloud point (the paper adds noise without giving its size)."""
-    taskset: str | None = None
-    """Task-set file; None: the one the first teacher trained on."""
     num_envs: int = 64
-    """Parallel worlds (paper: 5000); env i runs task i mod M of the category's Train tasks."""
+    """Parallel worlds; env i runs task i mod M of the Train tasks."""
     nthread: int | None = None
     """MuJoCo rollout threads (None: all cores)."""
     iterations: int = 500
-    """DAgger iterations, each `rollouts` control steps of every env, then `learning_epochs` passes over them."""
-    rollouts: int = 8
-    """Control steps per env per iteration (paper: 8)."""
-    learning_epochs: int = 5
-    """Passes over each iteration's data (paper: 5)."""
-    mini_batches: int = 4
-    """Mini-batches per epoch."""
-    expert_probability: float = 0.05
-    """Probability p that an env executes its teacher's action instead of the student's at a step (paper: 0.05);
-    drawn per env and step. Every step is labelled by the teacher either way."""
+    """Training iterations."""
     loss: Literal["mse", "huber"] = "mse"
-    """Imitation loss on the mean action: mse (paper) or huber (public code)."""
+    """Regression loss on the mean action: mse (paper) or huber (public code)."""
     huber_delta: float = 0.01
     """δ of the Huber loss (public code: 0.01)."""
     learning_rate: float = 3e-4
@@ -61,7 +50,7 @@ class StudentConfig:
     seed: int = 0
     """Seed of torch, numpy, Python, the env's reset noise and the point sampling."""
     device: str = "cpu"
-    """Torch device of the students and teachers."""
+    """Torch device of the policies (and teachers)."""
     torch_threads: int | None = 1
     """Torch CPU threads (None: torch's default); 1 leaves the cores to MuJoCo (see TeacherConfig)."""
 
@@ -70,18 +59,40 @@ class StudentConfig:
             raise ValueError(f"k_future {self.k_future} is not one of {', '.join(map(str, K_CHOICES))}")
         if self.loss not in ("mse", "huber"):
             raise ValueError(f"loss '{self.loss}' is not mse or huber")
-        if not 0.0 <= self.expert_probability <= 1.0:
-            raise ValueError(f"expert_probability must be in [0, 1], got {self.expert_probability}")
-        self.teachers = tuple(str(t) for t in self.teachers)
         self.hidden_sizes = tuple(int(h) for h in self.hidden_sizes)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> StudentConfig:
+    def from_dict(cls, data: dict[str, Any]):
         names = {f.name for f in dataclasses.fields(cls)}
         return cls(**{k: v for k, v in data.items() if k in names})
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2)
+
+
+@dataclass(kw_only=True)
+class StudentConfig(ImitationConfig):
+    teachers: tuple[str, ...] = ()
+    """Teacher run directories (`bidexhd train teacher`), one per sub-task group of the category; each env is
+    labelled by the teacher of its task's group; groups without a teacher are left out. All must share one env
+    configuration."""
+    taskset: str | None = None
+    """Task-set file; None: the one the first teacher trained on."""
+    rollouts: int = 8
+    """Control steps per env per iteration (paper: 8)."""
+    learning_epochs: int = 5
+    """Passes over each iteration's data (paper: 5)."""
+    mini_batches: int = 4
+    """Mini-batches per epoch."""
+    expert_probability: float = 0.05
+    """Probability p that an env executes its teacher's action instead of the student's at a step (paper: 0.05);
+    drawn per env and step. Every step is labelled by the teacher either way."""
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if not 0.0 <= self.expert_probability <= 1.0:
+            raise ValueError(f"expert_probability must be in [0, 1], got {self.expert_probability}")
+        self.teachers = tuple(str(t) for t in self.teachers)

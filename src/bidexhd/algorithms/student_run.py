@@ -15,7 +15,8 @@ from typing import Any
 import skrl
 import torch
 
-from bidexhd.algorithms.checkpoint import latest_checkpoint, load_checkpoint
+from bidexhd.algorithms.checkpoint import latest_checkpoint, load_checkpoint, restore_modules, set_rng_state
+from bidexhd.algorithms.run_log import EpisodeStats
 from bidexhd.sim.env_config import EnvConfig
 from bidexhd.tasks.taskset import Task, TaskSet
 
@@ -78,3 +79,14 @@ def category_groups(taskset: TaskSet, category: str, taskset_path: str | Path) -
 
 def group_tasks(taskset: TaskSet, groups: list[tuple[str, str, str]], split: str) -> list[Task]:
     return [t for g in groups for t in taskset.select(g, split)]
+
+
+def restore_run(checkpoint: dict | None, modules: dict[str, dict], stats: EpisodeStats) -> tuple[int, int, float]:
+    """Load a resumed run's modules, r1/r2 windows and RNGs (last: building the policies drew from them);
+    (iteration to start from, env steps, wall seconds so far), zeros for a fresh run."""
+    if checkpoint is None:
+        return 0, 0, 0.0
+    restore_modules(modules, checkpoint["modules"])
+    stats.load_state_dict(checkpoint["stats"])
+    set_rng_state(checkpoint["rng"])
+    return checkpoint["iteration"], checkpoint["env_steps"], checkpoint["wall_s"]

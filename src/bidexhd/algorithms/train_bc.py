@@ -10,6 +10,7 @@ never learns from them). The run directory has the teachers' and students' layou
 from __future__ import annotations
 
 import time
+from contextlib import closing, nullcontext
 from pathlib import Path
 
 import torch
@@ -17,7 +18,7 @@ from tqdm import tqdm
 
 from bidexhd.algorithms.bc_config import BCConfig
 from bidexhd.algorithms.bc_dataset import BCDataset, collect_bc_dataset
-from bidexhd.algorithms.checkpoint import checkpoint_path, restore_modules, save_checkpoint, set_rng_state
+from bidexhd.algorithms.checkpoint import checkpoint_path, save_checkpoint
 from bidexhd.algorithms.dagger import imitation_loss
 from bidexhd.algorithms.env_adapters import finite
 from bidexhd.algorithms.interrupts import StopRequest
@@ -28,6 +29,7 @@ from bidexhd.algorithms.student_run import (
     checkpoint_modules,
     group_tasks,
     open_run,
+    restore_run,
     resume_run_config,
     write_run_config,
 )
@@ -65,13 +67,8 @@ def train_bc(config: BCConfig, run_dir: str | Path, *, resume: bool = False, sho
     optimizer = torch.optim.AdamW(students.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
     modules = checkpoint_modules(students, optimizer)
     stats = EpisodeStats(metric_keys(env_config.thresholds), window=max(200, config.num_envs))
-    start, env_steps, wall_before = 0, 0, 0.0
-    if checkpoint is not None:
-        restore_modules(modules, checkpoint["modules"])
-        stats.load_state_dict(checkpoint["stats"])
-        start, env_steps, wall_before = checkpoint["iteration"], checkpoint["env_steps"], checkpoint["wall_s"]
-        set_rng_state(checkpoint["rng"])
-    else:  # the normalisers see the whole dataset once: its statistics are fixed
+    start, env_steps, wall_before = restore_run(checkpoint, modules, stats)
+    if checkpoint is None:  # the normalisers see the whole dataset once: its statistics are fixed
         for k, side in enumerate(students):
             students[side].norm.update(dataset.observations[:, k, : students[side].norm.mean.numel()])
     write_run_config(run_dir, "bc", config, env_config, tasks, groups=groups, dataset_samples=len(dataset.actions),
@@ -95,7 +92,8 @@ def train_bc(config: BCConfig, run_dir: str | Path, *, resume: bool = False, sho
     samples = len(dataset.actions)
     t0, completed, saved, interrupted = time.perf_counter(), start, None, False
     bar = tqdm(total=config.iterations, initial=start, disable=not show_progress, unit="it", dynamic_ncols=True)
-    with StopRequest() as stop:
+    # Ctrl-C / SIGTERM: finish the iteration, save, return; the bar, the log and the env close however it ends
+    with StopRequest() as stop, closing(bar), closing(log), closing(env) if env else nullcontext():
         try:
             for iteration in range(start, config.iterations):
                 began, losses = time.perf_counter(), []
@@ -133,17 +131,12 @@ def train_bc(config: BCConfig, run_dir: str | Path, *, resume: bool = False, sho
                 if stop.requested:
                     interrupted = True
                     break
-        except KeyboardInterrupt:
+        except KeyboardInterrupt:  # a second signal: stop at once, with the last finished update's weights
             interrupted = True
-        finally:
-            bar.close()
-            log.close()
-            if env:
-                env.close()
     if interrupted:
         print(f"stopped: checkpoint at iteration {completed}")
-    if saved is None or saved != checkpoint_path(run_dir, completed):
-        saved = save(completed)
+    last = checkpoint_path(run_dir, completed)
+    saved = saved if saved == last else save(completed)
     return TrainResult(run_dir, saved, completed, env_steps, interrupted, stats.means())
 
 

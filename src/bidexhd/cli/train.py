@@ -10,16 +10,18 @@ from bidexhd.cli.output import parse_group, print_json
 from bidexhd.cli.tasks import DEFAULT_TASKSET
 
 
-def parse_net(text: str) -> tuple[int, ...]:
-    """'paper' | 'cpu' | 'tiny' or comma-separated widths such as '256,128'."""
+def parse_net(text: str, presets: dict[str, tuple[int, ...]] | None = None) -> tuple[int, ...]:
+    """A preset ('paper' | 'cpu' | 'tiny' of the teachers, unless other `presets` are given) or comma-separated
+    widths such as '256,128'."""
     from bidexhd.algorithms.teacher_config import NET_PRESETS
 
-    if text in NET_PRESETS:
-        return NET_PRESETS[text]
+    presets = NET_PRESETS if presets is None else presets
+    if text in presets:
+        return presets[text]
     try:
         sizes = tuple(int(s) for s in text.split(","))
     except ValueError:
-        raise argparse.ArgumentTypeError(f"--net '{text}': a preset ({', '.join(NET_PRESETS)}) or widths "
+        raise argparse.ArgumentTypeError(f"--net '{text}': a preset ({', '.join(presets)}) or widths "
                                          "like 256,128") from None
     if not sizes or min(sizes) < 1:
         raise argparse.ArgumentTypeError(f"--net '{text}': widths must be positive")

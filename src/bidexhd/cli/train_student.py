@@ -12,17 +12,9 @@ from bidexhd.cli.tasks import DEFAULT_TASKSET
 def parse_widths(text: str) -> tuple[int, ...]:
     """'paper' | 'cpu' | 'tiny' (the student head presets) or comma-separated widths such as '256,128'."""
     from bidexhd.algorithms.student_config import STUDENT_NETS
+    from bidexhd.cli.train import parse_net  # here: bidexhd.cli.train imports this module
 
-    if text in STUDENT_NETS:
-        return STUDENT_NETS[text]
-    try:
-        sizes = tuple(int(s) for s in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--net '{text}': a preset ({', '.join(STUDENT_NETS)}) or widths "
-                                         "like 256,128") from None
-    if not sizes or min(sizes) < 1:
-        raise argparse.ArgumentTypeError(f"--net '{text}': widths must be positive")
-    return sizes
+    return parse_net(text, STUDENT_NETS)
 
 
 def _common(parser: argparse.ArgumentParser) -> None:

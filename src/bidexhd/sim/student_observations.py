@@ -5,10 +5,7 @@ One flat row per side, rows stacked like the env's (0..N-1 left, N..2N-1 right),
 
 | block | size | content |
 |---|---|---|
-| joint_pos | 22 | 6 wrist/arm + 16 hand joint positions, scaled to [-1, 1] by their ranges |
-| joint_vel | 22 | joint velocities × `velocity_scale` |
-| palm_pos, palm_quat | 3, 4 | palm site pose (world, quaternion w-x-y-z) |
-| fingertips | 12 | thumb, index, middle, ring tip positions (world) |
+| joint_pos … fingertips | 63 | as in the teacher's observation (`bidexhd.sim.observations`): joints, wrist pose, tips |
 | prev_action | 22 | previous action in [-1, 1] |
 | future | 3 K | the reference positions the own object should reach at the next K tracking indices, minus the object's
   current position: in stage 2 the tracked segment at indices i+1 … i+K (clipped at its end), in stage 1 the
