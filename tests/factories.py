@@ -2,6 +2,10 @@
 
 from __future__ import annotations
 
+import tempfile
+from dataclasses import replace
+from pathlib import Path
+
 import numpy as np
 
 from bidexhd.demonstrations.format import Demonstration
@@ -28,3 +32,21 @@ def make_demo(num_frames: int = 60, fps: float = 30.0, lift_start: int = 20, see
         right_wrist_pos=right_wrist, right_wrist_quat=identity.copy(),
         left_fingertips=left_wrist[:, None] + tips * np.array([-1, 1, 1]), right_fingertips=right_wrist[:, None] - tips,
     )
+
+
+def benchmark_taskset_file(group: tuple[str, str, str], pairs: int, **build_config) -> Path:
+    """A task-set file (in a fresh temporary folder) of the first `pairs` pairs of one default-benchmark group,
+    from the real GRAB motions; `build_config` goes to TaskBuildConfig (splits)."""
+    from bidexhd.assets.registry import AssetRegistry
+    from bidexhd.datasets.benchmark import build_demonstrations, load_benchmark
+    from bidexhd.tasks.builder import build_taskset
+    from bidexhd.tasks.config import TaskBuildConfig
+
+    definition = load_benchmark()
+    groups = tuple(replace(g, pairs=g.pairs[:pairs]) for g in definition.groups if g.key == group)
+    registry = AssetRegistry()
+    demos, failures = build_demonstrations(replace(definition, groups=groups), registry, show_progress=False)
+    assert not failures
+    config = TaskBuildConfig(groups=[group], **build_config)
+    taskset = build_taskset(demos, definition.name, registry, config, show_progress=False)
+    return taskset.save(Path(tempfile.mkdtemp(prefix="bidexhd-tasks-")) / "tasks.npz")

@@ -8,8 +8,6 @@ from __future__ import annotations
 
 import functools
 import json
-import tempfile
-from dataclasses import replace
 from pathlib import Path
 
 import mujoco
@@ -17,16 +15,13 @@ import numpy as np
 import pytest
 import torch
 
-from bidexhd.assets.registry import AssetRegistry
-from bidexhd.datasets.benchmark import build_demonstrations, load_benchmark
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.env_config import EnvConfig
 from bidexhd.sim.scene import build_scenes
 from bidexhd.sim.scene_batched import build_batched_scene
 from bidexhd.sim.warp_config import WarpConfig
-from bidexhd.tasks.builder import build_taskset
-from bidexhd.tasks.config import TaskBuildConfig
 from bidexhd.tasks.taskset import TaskSet
+from factories import benchmark_taskset_file
 
 GROUP = ("inspect", "shape", "figure")
 FREE_STEPS, CONTACT_STEPS = 24, 36
@@ -42,14 +37,7 @@ CONTACT_TOL = {"joint_p95": 0.15, "joint_median": 2e-3, "object": 0.03, "reward_
 @functools.cache
 def tiny_taskset_file() -> Path:
     """Two inspect tasks whose objects have different meshes and piece counts (duck: 3 pieces, apple: 2)."""
-    definition = load_benchmark()
-    groups = tuple(replace(g, pairs=g.pairs[:2]) for g in definition.groups if g.key == GROUP)
-    registry = AssetRegistry()
-    demos, failures = build_demonstrations(replace(definition, groups=groups), registry, show_progress=False)
-    assert not failures
-    config = TaskBuildConfig(groups=[GROUP], min_group_size_for_test=99)
-    taskset = build_taskset(demos, definition.name, registry, config, show_progress=False)
-    return taskset.save(Path(tempfile.mkdtemp(prefix="bidexhd-warp-")) / "tasks.npz")
+    return benchmark_taskset_file(GROUP, 2, min_group_size_for_test=99)
 
 
 @pytest.fixture(scope="module")

@@ -7,8 +7,6 @@ import functools
 import json
 import os
 import signal
-import tempfile
-from dataclasses import replace
 from pathlib import Path
 
 import pytest
@@ -17,12 +15,9 @@ import torch
 from bidexhd.algorithms.checkpoint import latest_checkpoint
 from bidexhd.algorithms.teacher_config import TeacherConfig, parse_override
 from bidexhd.algorithms.train_teacher import resume_config, train_teacher
-from bidexhd.assets.registry import AssetRegistry
 from bidexhd.cli.main import build_parser, main
-from bidexhd.datasets.benchmark import build_demonstrations, load_benchmark
 from bidexhd.sim.env import BimanualEnv
-from bidexhd.tasks.builder import build_taskset
-from bidexhd.tasks.config import TaskBuildConfig
+from factories import benchmark_taskset_file
 
 GROUP = ("pour", "vessel", "vessel")
 
@@ -30,14 +25,7 @@ GROUP = ("pour", "vessel", "vessel")
 @functools.cache
 def tiny_taskset_file() -> Path:
     """Four pour pairs: two Train tasks, the others Test (comb or new, as their tools and objects fall)."""
-    definition = load_benchmark()
-    groups = tuple(replace(g, pairs=g.pairs[:4]) for g in definition.groups if g.key == GROUP)
-    registry = AssetRegistry()
-    demos, failures = build_demonstrations(replace(definition, groups=groups), registry, show_progress=False)
-    assert not failures
-    config = TaskBuildConfig(groups=[GROUP], min_group_size_for_test=4, train_fraction=0.5)
-    taskset = build_taskset(demos, definition.name, registry, config, show_progress=False)
-    return taskset.save(Path(tempfile.mkdtemp(prefix="bidexhd-tiny-")) / "tasks.npz")
+    return benchmark_taskset_file(GROUP, 4, min_group_size_for_test=4, train_fraction=0.5)
 
 
 def tiny_config(**changes) -> TeacherConfig:

@@ -89,6 +89,8 @@ class WarpPhysics:
         config = config or WarpConfig()
         wp.init()
         self.torch_device = torch.device(device)
+        if self.torch_device.type == "cuda" and self.torch_device.index is None:  # Warp needs the index
+            self.torch_device = torch.device("cuda", torch.cuda.current_device())
         self.device = wp.device_from_torch(self.torch_device)
         self.num_envs, self.substeps, self.max_qvel = num_envs, substeps, max_qvel
         mjm = batched.scene.model
@@ -127,7 +129,8 @@ class WarpPhysics:
         self.ctrl.copy_(torch.as_tensor(ctrl, dtype=self.ctrl.dtype, device=self.torch_device))
         self._sync()
         if self._graph is not None:
-            wp.capture_launch(self._graph)
+            with wp.ScopedDevice(self.device):
+                wp.capture_launch(self._graph)
         else:
             self._substeps()
         self._sync()
