@@ -14,9 +14,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from bidexhd.algorithms.agents import build_teacher
-from bidexhd.algorithms.checkpoint import load_checkpoint, resolve_checkpoint, restore_modules
+from bidexhd.algorithms.checkpoint import load_checkpoint, resolve_checkpoint
 from bidexhd.algorithms.teacher_config import TeacherConfig
+from bidexhd.algorithms.teacher_pool import TeacherPool, TeacherRun
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.tasks.taskset import SPLITS, Task, TaskSet
 
@@ -46,7 +46,10 @@ def teacher_rollouts(checkpoint: str | Path, out_dir: str | Path, *, count: int 
     from bidexhd.sim.render import render_frames, write_video
     from bidexhd.sim.scene import build_scenes
 
-    payload = load_checkpoint(resolve_checkpoint(checkpoint))
+    path = resolve_checkpoint(checkpoint)
+    payload = load_checkpoint(path)
+    if payload.get("policy", "teacher") != "teacher":
+        raise ValueError(f"{path}: field 'policy' is '{payload['policy']}'; rollouts are rendered for teachers")
     config = TeacherConfig.from_dict(payload["config"])
     loaded = TaskSet.load(taskset or config.taskset)
     tasks = pick_tasks(loaded, config.group, count)
@@ -56,7 +59,7 @@ def teacher_rollouts(checkpoint: str | Path, out_dir: str | Path, *, count: int 
     env_config.seed = seed
     env = BimanualEnv(loaded, len(tasks), nthread=1, config=env_config, tasks=tasks, device=config.device)
     try:
-        qpos, finished, metrics = _run(env, config, payload["modules"], max_steps, seed)
+        qpos, finished, metrics = _run(env, TeacherRun(str(path), path, config, payload["modules"]), max_steps, seed)
     finally:
         env.close()
     scenes = build_scenes(loaded, env_config.scene, tasks)
@@ -72,22 +75,16 @@ def teacher_rollouts(checkpoint: str | Path, out_dir: str | Path, *, count: int 
     return rollouts
 
 
-def _run(env: BimanualEnv, config: TeacherConfig, modules: dict, max_steps: int,
-         seed: int) -> tuple[np.ndarray, np.ndarray, list[dict[str, float]]]:
+def _run(env: BimanualEnv, run: TeacherRun, max_steps: int, seed: int) -> tuple[np.ndarray, np.ndarray, list[dict]]:
     """(qpos (T, N, nq) before each env's episode ended, steps each env ran, each env's episode metrics)."""
-    teacher = build_teacher(config, env, memory=False)
-    restore_modules(teacher.modules, modules)
-    teacher.agent.enable_training_mode(False, apply_to_models=True)
-    n = env.num_envs
-    finished = np.full(n, max_steps)
-    metrics: list[dict[str, float]] = [{} for _ in range(n)]
-    obs, _ = teacher.env.reset(seed=seed)
-    states, frames = teacher.env.state(), [env.physics.qpos.copy()]
+    policy = TeacherPool([run], env).label  # the teacher's clipped mean actions, as evaluation runs them
+    finished = np.full(env.num_envs, max_steps)
+    metrics: list[dict[str, float]] = [{} for _ in range(env.num_envs)]
+    obs, _ = env.reset(seed=seed)
+    frames = [env.physics.qpos.copy()]
     for step in range(1, max_steps):
         with torch.no_grad():
-            _, outputs = teacher.agent.act(obs, states, timestep=step, timesteps=0)
-            obs, _, _, _, info = teacher.env.step(teacher.env.mean_actions(outputs))
-        states = teacher.env.state()
+            obs, _, _, _, info = env.step(policy(obs))
         frames.append(env.physics.qpos.copy())
         episode = info.get("episode")
         # one env per task, so an episode's task index is its env's index
@@ -98,4 +95,3 @@ def _run(env: BimanualEnv, config: TeacherConfig, modules: dict, max_steps: int,
         if (finished < max_steps).all():
             break
     return np.stack(frames), finished, metrics
-
