@@ -117,7 +117,8 @@ def run_dagger(config: StudentConfig, run_dir: str | Path, *, resume: bool = Fal
     start, env_steps, wall_before = restore_run(checkpoint, modules, stats)
     if checkpoint is not None and rank.rank:  # the checkpoint holds rank 0's generators: explore differently
         _seed_everything(seed + start, None)
-    rank.check_same("the iteration to start from", start)
+    # every rank must resume from the same checkpoint: across nodes --out must be on a filesystem they all see
+    rank.check_same("the iteration to start from (is --out on a filesystem every node sees?)", start)
     log = None
     if rank.is_main:
         write_run_config(run_dir, "student", config, env_config, tasks, groups=covered,

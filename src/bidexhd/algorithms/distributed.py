@@ -16,6 +16,7 @@ before it imports a training loop. This module does not import skrl at import ti
 
 from __future__ import annotations
 
+import atexit
 import os
 import sys
 from collections.abc import Iterator, Mapping, Sequence
@@ -107,16 +108,15 @@ class DistributedContext:
         return bool(self.summed({"flag": float(flag)})["flag"]) if self.distributed else flag
 
     def check_same(self, what: str, value: int) -> None:
-        """Raise on every rank unless all ranks hold the same `value`: a rank that resumed from another
-        iteration than the others would make them wait for each other forever."""
+        """Raise on every rank unless all ranks hold the same `value` (the iteration they start from: ranks that
+        resumed from different checkpoints would wait for each other forever)."""
         if not self.distributed:
             return
         extremes = torch.tensor([value, -value], dtype=torch.float64, device=self._collective_device())
         dist.all_reduce(extremes, op=dist.ReduceOp.MAX)
         high, low = int(extremes[0]), -int(extremes[1])
         if high != low:
-            raise RuntimeError(f"the ranks disagree on {what} ({low} to {high}): every node must see the same run "
-                               "directory (--out on a shared filesystem) to resume from its checkpoint")
+            raise RuntimeError(f"the ranks disagree on {what} ({low} to {high})")
 
     def gathered(self, items: list[T]) -> list[T]:
         """Every rank's items, rank 0's first, on every rank (small picklable objects: finished episodes)."""
@@ -130,9 +130,10 @@ class DistributedContext:
         """The rows of every rank's `x` (the same shape on every rank), rank 0's first."""
         if not self.distributed:
             return x
-        parts = [torch.empty_like(x) for _ in range(self.world_size)]
-        dist.all_gather(parts, x.contiguous())
-        return torch.cat(parts)
+        local = x.contiguous().to(self._collective_device())
+        parts = [torch.empty_like(local) for _ in range(self.world_size)]
+        dist.all_gather(parts, local)
+        return torch.cat(parts).to(x.device)
 
     def broadcast_module(self, module: torch.nn.Module) -> None:
         """Rank 0's parameters and buffers on every rank: each rank built its own from its own seed."""
@@ -239,11 +240,17 @@ def init_distributed(device: str = "cpu") -> DistributedContext:
         torch.cuda.set_device(local_rank)
     if not dist.is_initialized():
         dist.init_process_group(backend, rank=rank, world_size=world_size)
+        atexit.register(_destroy_process_group)  # else gloo can abort the process at exit, its threads still alive
     elif dist.get_backend() != backend:
         raise RuntimeError(f"--device {device} needs the {backend} backend, but the process group already uses "
                            f"{dist.get_backend()} (skrl initialises nccl when it is imported first)")
     _tell_skrl(rank, local_rank, world_size, device)
     return DistributedContext(rank, local_rank, world_size, local_world_size, device)
+
+
+def _destroy_process_group() -> None:
+    if dist.is_initialized():
+        dist.destroy_process_group()
 
 
 def _tell_skrl(rank: int, local_rank: int, world_size: int, device: str) -> None:

@@ -102,7 +102,8 @@ def train_teacher(config: TeacherConfig, run_dir: str | Path, *, resume: bool = 
         set_rng_state(checkpoint["rng"])  # last: building the agent above drew from the RNGs
         if rank.rank:  # the checkpoint holds rank 0's generators: the others must not explore as it does
             _seed_everything(rank.seed(config.seed) + start, None)
-    rank.check_same("the iteration to start from", start)
+    # every rank must resume from the same checkpoint: across nodes --out must be on a filesystem they all see
+    rank.check_same("the iteration to start from (is --out on a filesystem every node sees?)", start)
     log = None
     if rank.is_main:
         (run_dir / "config.json").write_text(json.dumps(
