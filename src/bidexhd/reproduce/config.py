@@ -1,6 +1,7 @@
 """Sizes of a reproduction: which groups and Table 1 rows to run, and how long each run trains.
 
-`paper` is the paper's protocol (appendix B.5: 15000 teacher envs, 5000 student envs, the paper networks;
+`paper` is the paper's protocol (appendix B.5: 15000 teacher envs, 5000 student envs, the paper networks,
+on CUDA with the MuJoCo Warp physics backend;
 the paper gives wall-clock, not iterations: ~2 days per teacher, ~1 day per student on one A100, and the
 public code's teacher checkpoints sit at 3.5k–24k iterations). `cpu` scales it to one 2-core machine from
 BENCHMARKS.md: the `cpu` teacher net at 64 envs runs ~900–1200 env steps/s overall, i.e. ~0.5 s per
@@ -57,6 +58,8 @@ class ReproduceConfig:
     """Evaluation episodes per task."""
     nthread: int | None = None
     """MuJoCo threads per run (None: all cores)."""
+    device: str = "cpu"
+    """Torch device of every learner (and of the Warp physics when env_overrides selects it)."""
     seed: int = 0
     """Seed of every run."""
     env_overrides: dict[str, Any] = field(default_factory=dict)
@@ -82,7 +85,7 @@ PRESETS = {
                              teacher_net=(1024, 1024, 512, 512), teacher_checkpoint_interval=500,
                              student_num_envs=5000, student_iterations=5000,
                              student_net=(1024, 1024, 512, 512, 512, 256, 256), student_checkpoint_interval=500,
-                             eval_episodes=10),
+                             eval_episodes=10, device="cuda", env_overrides={"backend": "warp"}),
     "cpu": ReproduceConfig(name="cpu"),
 }
 

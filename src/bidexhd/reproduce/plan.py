@@ -47,7 +47,7 @@ def build_plan(config: ReproduceConfig, out: str | Path, groups: tuple[Group, ..
     groups = groups if groups is not None else resolve_groups(config)
     if not groups:
         raise ValueError(f"{config.taskset}: no sub-task group with Train tasks to run")
-    common = {"taskset": config.taskset, "seed": config.seed, "nthread": config.nthread}
+    common = {"taskset": config.taskset, "seed": config.seed, "nthread": config.nthread, "device": config.device}
     stages: list[Stage] = []
     teacher_dirs: dict[tuple[Group, str], Path] = {}
     for group in groups:
