@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import json
+from dataclasses import replace
 from pathlib import Path
 
 import mujoco
@@ -24,14 +25,17 @@ from bidexhd.tasks.taskset import TaskSet
 from factories import benchmark_taskset_file
 
 GROUP = ("inspect", "shape", "figure")
+NUM_ENVS = 3  # two tasks: world 2 runs task 0 again (row = world mod rows)
+CONFIG = EnvConfig(object_noise=0.0)  # worlds 0 and 2 start identically, and contacts begin on cue
 FREE_STEPS, CONTACT_STEPS = 24, 36
 """`reach_actions`: the hands touch nothing for the first 24 steps (the objects only rest on the table), then
-press on and grasp their objects. Tolerances are about 2-5x what this rollout measured (float32 MuJoCo Warp vs
+press on and grasp their objects. Tolerances are 2-8x what this rollout measured (float32 MuJoCo Warp vs
 float64 MuJoCo, Warp's CPU device; numbers in docs/simulation.md)."""
-FREE_TOL = {"joint": 1e-5, "object": 1e-3, "reward": 3e-3, "contacts": 0.02}  # measured 7e-7, 1.4e-4, 5.8e-4, 0.007
-CONTACT_TOL = {"joint_p95": 0.15, "joint_median": 2e-3, "object": 0.03, "reward_mean": 0.02, "contacts": 0.15}
-# measured: joint p95 0.071, median 1.8e-4 (scaled to [-1, 1]; the max, 0.39, is one finger slipping
-# differently), object 0.014 m, mean reward 0.0085, contact totals 3.6 % and 5.8 % apart
+FREE_TOL = {"joint": 1e-5, "object": 1e-3, "reward": 3e-3, "contacts": 0.05}
+# measured: 2.5e-6 (scaled joints), 1.4e-4 m, 5.8e-4, 1.4 %
+CONTACT_TOL = {"joint_p95": 0.15, "joint_median": 1e-3, "object": 0.04, "reward_mean": 0.05, "contacts": 0.2}
+# measured: joint p95 0.065, median 1e-4 (scaled to [-1, 1]; the max, 0.85, is one finger slipping
+# differently), object 0.018 m, mean reward 0.021, contact totals 3.6-9.8 % apart
 
 
 @functools.cache
@@ -90,7 +94,7 @@ def test_device_model_holds_one_row_per_task(taskset):
 
 @pytest.fixture(scope="module")
 def warp_env(taskset):
-    env = BimanualEnv(taskset, 2, backend="warp", tasks=taskset.tasks)
+    env = BimanualEnv(taskset, NUM_ENVS, backend="warp", config=CONFIG, tasks=taskset.tasks)
     yield env
     env.close()
 
@@ -107,16 +111,17 @@ def cpu_contact_counts(env: BimanualEnv) -> list[int]:
 
 @pytest.mark.slow
 def test_cpu_and_warp_rollouts_agree(taskset, warp_env):
-    cpu = BimanualEnv(taskset, 2, tasks=taskset.tasks, nthread=1)
+    cpu = BimanualEnv(taskset, NUM_ENVS, config=CONFIG, tasks=taskset.tasks, nthread=1)
     obs_cpu, _ = cpu.reset(seed=0)
     obs_warp, _ = warp_env.reset(seed=0)
     assert torch.allclose(obs_cpu["left"], obs_warp["left"], atol=1e-5)
     joints, objects, rewards, contacts = [], [], [], []
-    for actions in reach_actions(FREE_STEPS + CONTACT_STEPS, 2):
+    for actions in reach_actions(FREE_STEPS + CONTACT_STEPS, NUM_ENVS):
         _, reward_cpu, term_cpu, _, _ = cpu.step(actions)
         _, reward_warp, term_warp, _, _ = warp_env.step(actions)
         assert not term_cpu["left"].any() and not term_warp["left"].any()
         q_cpu, q_warp = cpu.quantities(), warp_env.quantities()
+        assert torch.equal(warp_env.physics.qpos[0], warp_env.physics.qpos[2])  # same row, same start
         joints.append((q_cpu["joint_pos_scaled"] - q_warp["joint_pos_scaled"]).abs())
         objects.append(torch.linalg.vector_norm(q_cpu["obj_pos"] - q_warp["obj_pos"], dim=1))
         rewards.append(torch.cat([(reward_cpu[s] - reward_warp[s]).abs() for s in ("left", "right")]))
@@ -142,7 +147,7 @@ def test_cpu_and_warp_rollouts_agree(taskset, warp_env):
 @pytest.mark.slow
 def test_blow_up_resets_only_that_world(warp_env):
     warp_env.reset(seed=0)
-    zero = {s: torch.zeros(2, 22) for s in warp_env.agents}
+    zero = {s: torch.zeros(NUM_ENVS, 22) for s in warp_env.agents}
     for _ in range(3):
         warp_env.step(zero)
     kept = warp_env.physics.qpos[0].clone()
@@ -150,11 +155,24 @@ def test_blow_up_resets_only_that_world(warp_env):
     blowups = warp_env.blowups
     _, _, terminated, _, info = warp_env.step(zero)
     assert info["blowups"] == 1 and warp_env.blowups == blowups + 1
-    assert terminated["left"][:, 0].tolist() == [False, True]
+    assert terminated["left"][:, 0].tolist() == [False, True, False]
     assert torch.isfinite(warp_env.physics.qvel).all()
     assert torch.allclose(warp_env.physics.qpos[1, :44], torch.as_tensor(warp_env._initial_qpos[1, :44],
                                                                           dtype=torch.float32))
     assert not torch.allclose(warp_env.physics.qpos[0], kept)  # world 0 went on stepping
+
+
+@pytest.mark.slow
+def test_graph_replay_equals_eager_launches(taskset, warp_env):
+    eager = BimanualEnv(taskset, NUM_ENVS, config=replace(CONFIG, backend="warp", warp=WarpConfig(graph=False)),
+                        tasks=taskset.tasks)
+    assert eager.physics._graph is None and warp_env.physics._graph is not None
+    eager.reset(seed=1)
+    warp_env.reset(seed=1)
+    for actions in reach_actions(30, NUM_ENVS)[::3]:
+        assert torch.equal(eager.step(actions)[0]["left"], warp_env.step(actions)[0]["left"])
+    assert torch.equal(eager.physics.qpos, warp_env.physics.qpos)
+    eager.close()
 
 
 @pytest.mark.slow

@@ -3,9 +3,9 @@
 The model is `scene_batched`'s: one device model whose per-world fields (meshes, masses, inertias, start
 poses) hold one row per task, world w using row w mod rows. `qpos`, `qvel`, `ctrl` and `sensordata` are torch
 views of the Warp arrays (`wp.to_torch`: same memory, on the env's device), so the env reads observations and
-writes controls without a host round trip. One control step runs `substeps` `mujoco_warp.step` calls, replayed
-as one CUDA graph on a GPU. Contacts and constraint rows live in fixed buffers sized from the scene
-(`buffer_sizes`); filling one raises `WarpBufferOverflow` instead of silently dropping contacts.
+writes controls without a host round trip. One control step runs `substeps` `mujoco_warp.step` calls, captured
+once as a Warp graph and replayed (a CUDA graph on a GPU). Contacts and constraint rows live in fixed buffers
+sized from the scene (`buffer_sizes`); filling one raises `WarpBufferOverflow` instead of dropping contacts.
 
 As in `physics.BatchedPhysics`, `sensordata` after a step is what MuJoCo computed inside the last substep,
 before integrating it; a reset refreshes the reset worlds' sensors with a forward pass.
@@ -105,7 +105,7 @@ class WarpPhysics:
         self._graph = None
         self._substeps()  # compiles the kernels (a graph capture may not), then starts every world afresh
         self._reset(torch.ones(num_envs, dtype=torch.bool, device=self.torch_device))
-        if config.cuda_graph and self.device.is_cuda:
+        if config.graph:
             with wp.ScopedDevice(self.device), wp.ScopedCapture() as capture:
                 self._substeps()
             self._graph = capture.graph

@@ -14,6 +14,7 @@ class WarpConfig:
     """Constraint rows per world (a hard per-world limit). None: sized from the scene."""
     contacts_per_pair: int = 4
     """Scene sizing: contacts one touching geom pair may produce (box and mesh pairs give up to 4 here)."""
-    cuda_graph: bool = True
-    """On CUDA, capture the substeps of one control step as a CUDA graph and replay it (kernel launches dominate
-    otherwise); ignored on Warp's CPU device."""
+    graph: bool = True
+    """Capture one control step's substeps as a Warp graph and replay it: a CUDA graph on a GPU, Warp's CPU
+    graph on its CPU device (10x faster there than launching each kernel from Python; same results to the
+    bit). False: launch eagerly."""
