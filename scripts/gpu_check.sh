@@ -65,6 +65,7 @@ for row in bench["results"]:
           f"(bare physics {row['raw_steps_per_s']:,.0f})")
 rows = list(csv.DictReader(open(sys.argv[2])))
 steady = rows[1:] or rows  # the first iteration includes Warp's kernel compilation and CUDA-graph capture
-print(f"learning fps (median of iterations 2..{len(rows)}): {statistics.median(float(r['fps']) for r in steady):,.0f} "
-      f"env steps/s; env-only {statistics.median(float(r['env_fps']) for r in steady):,.0f}")
+print(f"learning fps (median over {len(steady)} iterations, the first left out): "
+      f"{statistics.median(float(r['fps']) for r in steady):,.0f} env steps/s of training; "
+      f"stepping alone {statistics.median(float(r['env_fps']) for r in steady):,.0f}")
 PY
