@@ -125,3 +125,10 @@ def test_cli_trains_a_student_and_evaluate_accepts_it_writing_next_to_the_run(tm
         assert all(t["group"] == ["pour", "vessel", "vessel"] and 0 <= t["r2@0.1"] <= 1 for t in entry["tasks"])
     again = evaluate_checkpoint(run, episodes=1, nthread=1)
     assert again["splits"] == result["splits"]  # deterministic, point sampling included
+
+
+def test_teacher_evaluations_are_marked_as_teachers():
+    result = evaluate_checkpoint(teacher_run(), episodes=1, nthread=1)
+    assert result["policy"] == "teacher" and result["algo"] == "ippo"
+    assert result["group"] == ["pour", "vessel", "vessel"]
+    assert all(row["group"] == result["group"] for split in result["splits"].values() for row in split["tasks"])

@@ -52,9 +52,10 @@ def evaluate_student(path: Path, payload: dict[str, Any], *, taskset: str | Path
     config, students = load_students(payload)
     if config.torch_threads:
         torch.set_num_threads(config.torch_threads)
-    env_config = TeacherConfig.from_dict(payload["teacher_config"]).env_config()
+    recipe = TeacherConfig.from_dict(payload["teacher_config"])
+    env_config = recipe.env_config()
     env_config.seed = seed
-    taskset_path = str(taskset or payload["taskset"])
+    taskset_path = str(taskset or config.taskset or recipe.taskset)  # a student's None: its teachers' task set
     loaded = TaskSet.load(taskset_path)
     groups = [tuple(g) for g in payload["groups"]]
 
