@@ -69,7 +69,8 @@ def test_bc_dataset_collects_consistent_observation_action_pairs(tmp_path):
     assert not torch.allclose(dataset.actions[:, 0], dataset.actions[:1, 0].expand_as(dataset.actions[:, 0]))
     loaded = BCDataset.load(dataset.save(tmp_path / "d.npz"))
     assert torch.equal(loaded.observations, dataset.observations) and loaded.task_ids == dataset.task_ids
-    assert set(loaded.replay_metrics) <= {f"{m}@{e}" for e in ("0.05", "0.075", "0.1") for m in ("r1", "r2")}
+    assert set(loaded.replay_metrics) == {f"{m}@{e}" for e in ("0.05", "0.075", "0.1") for m in ("r1", "r2")}
+    assert all(len(v) == len(train) and all(0.0 <= x <= 1.0 for x in v) for v in loaded.replay_metrics.values())
     with pytest.raises(ValueError, match="not a BC dataset"):
         np.savez(tmp_path / "other.npz", x=np.zeros(2))
         BCDataset.load(tmp_path / "other.npz")

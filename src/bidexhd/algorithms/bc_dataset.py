@@ -7,8 +7,9 @@ their first demonstration pose; it holds that frame for `settle_steps` control s
 each for f control steps (the env's tracking frequency), physically: contacts push the objects or fail to, which is
 where BC's data comes from. Each step records (student observation, action) for both sides; the action is the one
 that makes the env's joint targets equal the retargeted joints (`actions_for_targets`, inverted from the env's own
-action mapping, clipped to [-1, 1]). The replay stops early when its episode ends (an object fell, the tracked
-segment finished, time-out); the replay's own r1/r2 are kept to show how well the replayed joints do the task.
+action mapping, clipped to [-1, 1]). Recording stops early when the episode ends (an object fell, the tracked
+segment finished, time-out); after the last frame the replay holds it, unrecorded, until the episode ends, and
+the replay's own r1/r2 are kept: how well the replayed joints do the task in the simulator.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ class BCDataset:
     """(S,) long: index of the step's task in `task_ids`."""
     task_ids: list[str]
     replay_metrics: dict[str, list[float]]
-    """Per task (in `task_ids` order), the replay's first-episode r1/r2 (NaN where the replay ended no episode)."""
+    """{key: per task, in `task_ids` order}: the replay's r1/r2 (its episode played to the end)."""
 
     def save(self, path: str | Path) -> Path:
         return atomic_savez(Path(path), observations=self.observations.numpy(), actions=self.actions.numpy(),
@@ -86,16 +87,19 @@ def replay_task(taskset: TaskSet, task: Task, env_config: EnvConfig, joints: dic
         observer = StudentObservations(env, k_future, num_points, point_noise, seed)
         f = int(env.task_data.tracking_frequency[0])
         frames = [0] * settle_steps + [frame for frame in range(task.end + 1) for _ in range(f)]
-        observations, actions, metrics = [], [], {}
-        for frame in frames:
+        observations, actions = [], []
+        # past the last frame the replay holds it, unrecorded, until the episode ends: that gives its r1/r2
+        for step in range(len(frames) + env.config.episode_length):
+            frame = frames[min(step, len(frames) - 1)]
             target = torch.as_tensor(np.concatenate([joints[s][frame] for s in SIDES]), dtype=torch.float32)[None]
             action = actions_for_targets(env, target)
-            observations.append(observer.observe())
-            actions.append(torch.cat([action[s] for s in SIDES]))
+            if step < len(frames):
+                observations.append(observer.observe())
+                actions.append(torch.cat([action[s] for s in SIDES]))
             _, _, _, _, info = env.step(action)
             if "episode" in info:
-                metrics = {k: float(v[0]) for k, v in info["episode"].items() if "@" in k}
                 break
+        metrics = {k: float(v[0]) for k, v in info["episode"].items() if "@" in k}
         return torch.stack(observations), torch.stack(actions), metrics
     finally:
         env.close()
@@ -114,9 +118,7 @@ def collect_bc_dataset(taskset: TaskSet, tasks: list[Task], env_config: EnvConfi
         observations.append(obs)
         actions.append(act)
         index.append(torch.full((len(obs),), i, dtype=torch.long))
-        for key in sorted(set(metrics) | set(replay)):
-            metrics.setdefault(key, [float("nan")] * i).append(replay.get(key, float("nan")))
-    for values in metrics.values():
-        values.extend([float("nan")] * (len(tasks) - len(values)))
+        for key, value in replay.items():
+            metrics.setdefault(key, []).append(value)
     return BCDataset(torch.cat(observations), torch.cat(actions), torch.cat(index), [t.task_id for t in tasks],
                      metrics)
