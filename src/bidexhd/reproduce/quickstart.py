@@ -36,10 +36,10 @@ class QuickstartBudget:
 
 
 BUDGETS = {
-    # sized on the 2-core development machine (README, "Quick start"): about 20 minutes in all. A student
-    # iteration of 32 envs × 512 points took 33 s there, hence 16 envs × 128 points
+    # sized on the 2-core development machine (BENCHMARKS.md, "Quickstart"): about 20 minutes in all with the
+    # machine shared. A student iteration of 32 envs × 512 points took 33 s there, 16 envs × 128 points 1.7 s
     "small": QuickstartBudget(name="small", teacher_iterations=600, teacher_envs=64, teacher_net=(256, 256, 128),
-                              student_iterations=40, student_envs=16, student_net=(256, 256), student_points=128,
+                              student_iterations=100, student_envs=16, student_net=(256, 256), student_points=128,
                               eval_episodes=2),
     # seconds: for the end-to-end test; its numbers mean nothing
     "tiny": QuickstartBudget(name="tiny", group=("pour", "vessel", "vessel"), pairs=4, teacher_iterations=2,
