@@ -26,7 +26,8 @@ def runs(tmp_path) -> list[Path]:
             rf.teacher(root, "ppo-a", A, {"train": [0.6]}, algo="ppo"),
             rf.student(root, "student-k5", {A: {"train": [1.0, 0.0], "test_new": [0.3]}, B: {"train": [0.5]}}),
             rf.student(root, "student-k0", {A: {"train": [0.2]}}, k_future=0),
-            rf.student(root, "bc", {A: {"train": [0.0]}}, policy="bc")]
+            rf.student(root, "bc", {A: {"train": [0.0]}}, policy="bc"),
+            rf.teacher(root, "mappo-a", A, {"train": [0.9]}, algo="mappo")]  # in no table
 
 
 def rows_by_name(table: tables.Table) -> dict[str, list[str]]:
@@ -85,6 +86,8 @@ def test_report_files_reference_only_what_exists(runs, tmp_path):
     assert all(base64.b64decode(data)[:4] == b"\x89PNG" for data in embedded)
     assert "Budget: fixtures." in markdown and "http" not in html  # self-contained: nothing to fetch
     assert markdown.count(tables.NOT_RUN) >= 6 * 4
+    listed = markdown.split("Evaluations that no table below takes")[1].split("\n")[0]
+    assert "mappo-a" in listed and "student-k0" not in listed  # K = 0 is in the K table
 
 
 def test_bad_inputs_name_the_file_and_field(runs, tmp_path):

@@ -62,7 +62,7 @@ def _summary(runs: list[Run], options: ReportOptions) -> list[Section]:
                       "filled in. r1: stage-1 success rate; r2: stage-2 tracking rate (paper §5.1).")
     others = tables.unmatched(tables.evaluations(runs))
     if others:
-        paragraphs.append("Evaluations outside Table 1's rows (reported per run below only): "
+        paragraphs.append("Evaluations that no table below takes (listed in the runs table only): "
                           + ", ".join(e.path.as_posix() for e in others) + ".")
     missing = [r.name for r in runs if r.evaluation is None]
     if missing:
@@ -128,7 +128,9 @@ def _curves(runs: list[Run], out_dir: Path) -> list[Section]:
 def _rollouts(runs: list[Run], out_dir: Path, count: int) -> list[Section]:
     if count <= 0:
         return []
-    candidates = [r for spec in tables.TEACHER_ROWS for r in runs
+    # BiDexHD-IPPO first: the paper's teacher
+    specs = sorted(tables.TEACHER_ROWS, key=lambda spec: spec.name != "BiDexHD-IPPO")
+    candidates = [r for spec in specs for r in runs
                   if r.evaluation and spec.matches(r.evaluation) and (r.path / "checkpoints").is_dir()]
     if not candidates:
         return [Section("Rollouts", ["No teacher run directory with checkpoints was given: nothing to render."])]

@@ -72,8 +72,10 @@ def select(evals: Sequence[Evaluation], spec: RowSpec) -> list[Evaluation]:
 
 
 def unmatched(evals: Sequence[Evaluation]) -> list[Evaluation]:
-    """Evaluations no Table 1 row takes (MAPPO teachers, students with K ≠ 5 outside the K table)."""
-    return [e for e in evals if not any(spec.matches(e) for spec in TABLE1_ROWS)]
+    """Evaluations no table takes: MAPPO teachers, PPO-distilled students with K ≠ 5 (IPPO-distilled ones of any
+    K are in the K table)."""
+    k_table = [RowSpec(f"K={k}", _student("ippo", k)) for k in K_VALUES]
+    return [e for e in evals if not any(spec.matches(e) for spec in (*TABLE1_ROWS, *k_table))]
 
 
 def group_value(evals: Sequence[Evaluation], group: Group, split: str, key: str) -> float | None:
