@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import sys
 from collections.abc import Sequence
 
 import mujoco
@@ -87,6 +88,7 @@ class WarpPhysics:
     def __init__(self, batched: BatchedScene, num_envs: int, substeps: int, device: str | torch.device = "cpu",
                  config: WarpConfig | None = None, max_qvel: float = 1e3):
         config = config or WarpConfig()
+        wp.config.log_level = wp.LOG_WARNING  # its per-module load lines go to stdout, into `--json` output
         wp.init()
         self.torch_device = torch.device(device)
         if self.torch_device.type == "cuda" and self.torch_device.index is None:  # Warp needs the index
@@ -103,6 +105,7 @@ class WarpPhysics:
         self.ctrl, self.sensordata = wp.to_torch(self.data.ctrl), wp.to_torch(self.data.sensordata)
         self.time, self._overflow = wp.to_torch(self.data.time), wp.to_torch(self.data.overflow)
         self._graph = None
+        print("MuJoCo Warp: loading kernels (compiled on first use: minutes, then cached)", file=sys.stderr)
         self._substeps()  # compiles the kernels (a graph capture may not), then starts every world afresh
         self._reset(torch.ones(num_envs, dtype=torch.bool, device=self.torch_device))
         if config.graph:
