@@ -107,7 +107,7 @@ def test_absolute_and_delta_action_modes(taskset):
     env.step({s: torch.ones(2, 22) for s in env.agents})
     span = env._high - env._low
     torch.testing.assert_close(env.targets, torch.minimum(start + 0.1 * span, env._high))
-    absolute = BimanualEnv(taskset, 2, nthread=1, config=EnvConfig(hand_smoothing=1.0))
+    absolute = BimanualEnv(taskset, 2, nthread=1, config=EnvConfig(hand_smoothing=1.0, wrist_smoothing=1.0))
     absolute.reset(seed=0)
     _, targets, _ = absolute.controls({s: torch.ones(2, 22) for s in env.agents})
     torch.testing.assert_close(targets, absolute._high.expand(2, -1))
