@@ -1,12 +1,13 @@
 """Sizes of a reproduction: which groups and Table 1 rows to run, and how long each run trains.
 
-`paper` is the paper's protocol (appendix B.5: 15000 teacher envs, 5000 student envs, the paper networks,
-on CUDA with the MuJoCo Warp physics backend;
-the paper gives wall-clock, not iterations: ~2 days per teacher, ~1 day per student on one A100, and the
-public code's teacher checkpoints sit at 3.5k–24k iterations). `cpu` scales it to one 2-core machine from
-BENCHMARKS.md: the `cpu` teacher net at 64 envs runs ~900–1200 env steps/s overall, i.e. ~0.5 s per
-iteration of 64 × 8 steps, so 1500 iterations take ~13 min and the 35 teacher runs (7 groups × 5 rows)
-~8 h; the 36 student and BC runs (6 categories) are sized to a similar total.
+`paper` is the paper's protocol (appendix B.5: 15000 teacher envs, 5000 student envs, 512 points per
+cloud, the paper networks, on CUDA with the MuJoCo Warp physics backend; the paper gives wall-clock, not
+iterations: ~2 days per teacher, ~1 day per student on one A100, and the public code's teacher checkpoints
+sit at 3.5k–24k iterations). `cpu` (the defaults below) scales it to one 2-core machine from BENCHMARKS.md:
+the `cpu` teacher net at 64 envs runs ~500–1200 env steps/s overall, i.e. 0.5–1.2 s per iteration of
+64 × 8 steps, so 1500 iterations take 13–30 min and the 35 teacher runs (7 groups × 5 rows) 7–17 h. A
+student iteration of 32 envs × 512 points took 33 s there, of 16 envs × 128 points ~1.5 s, so students
+and BC run 16 envs × 128 points: 300 iterations ~8 min, the 36 student and BC runs (6 categories) ~5 h.
 """
 
 from __future__ import annotations
@@ -42,15 +43,15 @@ class ReproduceConfig:
     """Which teachers students distil: ippo → BiDexHD-IPPO+DAgger, ppo → BiDexHD-PPO+DAgger."""
     k_values: tuple[int, ...] = (0, 1, 2, 5)
     """K of the IPPO-distilled students (the K table); PPO-distilled students use K = 5 only, as in the paper."""
-    student_num_envs: int = 64
+    student_num_envs: int = 16
     """Parallel worlds per student and BC run."""
-    student_iterations: int = 400
+    student_iterations: int = 300
     """DAgger (and BC) iterations per run."""
     student_net: tuple[int, ...] = (512, 512, 256)
     """Student head widths after the PointNet embedding."""
     student_checkpoint_interval: int = 100
     """Iterations between student checkpoints."""
-    student_points: int = 512
+    student_points: int = 128
     """Points per object cloud (paper: 512); the student's cost grows with it."""
     bc: bool = True
     """Train the BC baseline of every category."""
@@ -83,7 +84,7 @@ class ReproduceConfig:
 PRESETS = {
     "paper": ReproduceConfig(name="paper", teacher_num_envs=15000, teacher_iterations=10000,
                              teacher_net=(1024, 1024, 512, 512), teacher_checkpoint_interval=500,
-                             student_num_envs=5000, student_iterations=5000,
+                             student_num_envs=5000, student_iterations=5000, student_points=512,
                              student_net=(1024, 1024, 512, 512, 512, 256, 256), student_checkpoint_interval=500,
                              eval_episodes=10, device="cuda", env_overrides={"backend": "warp"}),
     "cpu": ReproduceConfig(name="cpu"),
