@@ -49,8 +49,16 @@ def table_html(table: Table) -> str:
 
 
 def _cell(value: str, column: int) -> str:
-    kind = {NOT_RUN: "not-run", NO_TASKS: "no-tasks"}.get(value, "text" if column == 0 else "")
+    kind = {NOT_RUN: "not-run", NO_TASKS: "no-tasks"}.get(value, "" if _numeric(value) and column else "text")
     return f'<td class="{kind}">{escape(value)}</td>' if kind else f"<td>{escape(value)}</td>"
+
+
+def _numeric(value: str) -> bool:
+    try:
+        float(value.replace(",", ""))
+    except ValueError:
+        return False
+    return True
 
 
 def image_html(image: Image) -> str:

@@ -91,11 +91,12 @@ def _evaluation(trained: str, run_dir: Path, config: ReproduceConfig) -> Stage:
 
 
 def budget_sentence(config: ReproduceConfig, groups: tuple[Group, ...]) -> str:
+    students = "students and BC" if config.bc else "students"
     return (f"Budget ('{config.name}' configuration): {len(groups)} sub-task group(s); teachers "
             f"{config.teacher_iterations} iterations × {config.teacher_num_envs} envs × 8 steps, net "
-            f"{list(config.teacher_net)}; students and BC {config.student_iterations} iterations × "
-            f"{config.student_num_envs} envs; evaluation {config.eval_episodes} episode(s) per task; "
-            f"seed {config.seed}.")
+            f"{list(config.teacher_net)}; {students} {config.student_iterations} iterations × "
+            f"{config.student_num_envs} envs, {config.student_points} points per cloud; evaluation "
+            f"{config.eval_episodes} episode(s) per task; seed {config.seed}.")
 
 
 def marker(out: str | Path, stage: Stage) -> Path:
