@@ -212,14 +212,14 @@ class BimanualEnv:
         return out
 
     def _stage2_rows(self) -> Tensor:
-        return self.stages.stage2.repeat(2)
+        return _both_sides(self.stages.stage2)
 
     def _rewards(self, q: dict[str, Tensor]) -> dict[str, Tensor]:
         data, n = self.task_data, self.num_envs
         reference_distance = torch.linalg.vector_norm(q["obj_pos"] - data.reference_pos, dim=1)
         within = reference_distance <= self.config.reward.eps_succ
         self.stages.update(within[:n] & within[n:])
-        index = self.stages.tracking_index(data.track_length).repeat(2)
+        index = _both_sides(self.stages.tracking_index(data.track_length))
         track_target = data.track_pos[self._rows, index]
         terms = side_reward(
             self.config.reward, wrist_pos=q["palm_pos"], fingertip_pos=q["fingertips"], grasp_centre=q["centre"],
@@ -243,9 +243,14 @@ class BimanualEnv:
         q = self._quantities or self._read()
         extra = {}
         if self.config.include_targets:
-            index = self.stages.tracking_index(self.task_data.track_length).repeat(2)
+            index = _both_sides(self.stages.tracking_index(self.task_data.track_length))
             stage2 = self._stage2_rows()
             tracked = self.task_data.track_pos[self._rows, index]
             extra = {"grasp_centre": q["centre"], "stage2": stage2,
                      "reference": torch.where(stage2[:, None], tracked, self.task_data.reference_pos)}
         return self._split(side_observation(q, self._onehot, self.prev_action, **extra))
+
+
+def _both_sides(per_env: Tensor) -> Tensor:
+    """(N,) -> (2N,) the same value for both hands' rows (cat: several times faster than repeat on small tensors)."""
+    return torch.cat((per_env, per_env))
