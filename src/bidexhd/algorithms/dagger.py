@@ -28,6 +28,7 @@ from bidexhd.algorithms.checkpoint import checkpoint_path, save_checkpoint
 from bidexhd.algorithms.distributed import SINGLE_PROCESS, DistributedContext, init_distributed
 from bidexhd.algorithms.env_adapters import finite
 from bidexhd.algorithms.interrupts import StopRequest
+from bidexhd.algorithms.run_end import final_checkpoint
 from bidexhd.algorithms.run_log import EpisodeStats, RunLog, metric_keys
 from bidexhd.algorithms.student_config import StudentConfig
 from bidexhd.algorithms.student_policy import build_students, student_actions
@@ -196,12 +197,5 @@ def run_dagger(config: StudentConfig, run_dir: str | Path, *, resume: bool = Fal
             if log is not None:
                 log.close()
             env.close()
-    if interrupted and rank.is_main:
-        print(f"stopped: checkpoint at iteration {completed}")
-    if not rank.is_main:
-        saved = checkpoint_path(run_dir, completed)  # rank 0 writes it
-    elif saved is None or saved != checkpoint_path(run_dir, completed):
-        saved = save(completed)
-    if not interrupted:  # after an interrupt the ranks may stand at different steps: a barrier could hang
-        rank.barrier()
+    saved = final_checkpoint(rank, run_dir, completed, saved, save, interrupted)
     return TrainResult(run_dir, saved, completed, env_steps, interrupted, stats.means())

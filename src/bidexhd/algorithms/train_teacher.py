@@ -39,6 +39,7 @@ from bidexhd.algorithms.checkpoint import (
 from bidexhd.algorithms.distributed import init_distributed
 from bidexhd.algorithms.env_adapters import finite
 from bidexhd.algorithms.interrupts import StopRequest
+from bidexhd.algorithms.run_end import final_checkpoint
 from bidexhd.algorithms.run_log import EpisodeStats, RunLog, metric_keys
 from bidexhd.algorithms.teacher_config import TeacherConfig
 from bidexhd.sim.env import BimanualEnv
@@ -183,14 +184,7 @@ def train_teacher(config: TeacherConfig, run_dir: str | Path, *, resume: bool = 
             if log is not None:
                 log.close()
             env.close()
-    if interrupted and rank.is_main:
-        print(f"stopped: checkpoint at iteration {completed}")
-    if not rank.is_main:
-        saved = checkpoint_path(run_dir, completed)  # rank 0 writes it
-    elif saved is None or saved != checkpoint_path(run_dir, completed):
-        saved = save(completed)
-    if not interrupted:  # after an interrupt the ranks may stand at different steps: a barrier could hang
-        rank.barrier()
+    saved = final_checkpoint(rank, run_dir, completed, saved, save, interrupted)
     return TrainResult(run_dir, saved, completed, env_steps, interrupted, stats.means())
 
 

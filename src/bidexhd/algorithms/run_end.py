@@ -1,0 +1,23 @@
+"""How a training loop ends, shared by teachers and students: the last checkpoint, written by rank 0 only."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+from bidexhd.algorithms.checkpoint import checkpoint_path
+from bidexhd.algorithms.distributed import DistributedContext
+
+
+def final_checkpoint(rank: DistributedContext, run_dir: Path, completed: int, saved: Path | None,
+                     save: Callable[[int], Path], interrupted: bool) -> Path:
+    """Save iteration `completed` unless the loop just did; every rank returns the path rank 0 wrote."""
+    if interrupted and rank.is_main:
+        print(f"stopped: checkpoint at iteration {completed}")
+    if not rank.is_main:
+        saved = checkpoint_path(run_dir, completed)
+    elif saved is None or saved != checkpoint_path(run_dir, completed):
+        saved = save(completed)
+    if not interrupted:  # after an interrupt the ranks may stand at different steps: a barrier could hang
+        rank.barrier()
+    return saved
