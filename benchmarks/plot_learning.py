@@ -18,8 +18,11 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", type=Path)
     parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--x", choices=("env_steps", "cpu_s", "wall_s"), default="env_steps",
+                        help="x axis of the r1/r2 panels (cpu_s: the run's process CPU seconds)")
     args = parser.parse_args()
-    path = plot_curves([(run.name, read_metrics(run / "metrics.csv")) for run in args.runs], args.out, dpi=100)
+    path = plot_curves([(run.name, read_metrics(run / "metrics.csv")) for run in args.runs], args.out, dpi=100,
+                       x_axis=args.x)
     print(f"wrote {path}")
 
 

@@ -140,3 +140,18 @@ def test_rollout_gifs_of_a_real_teacher_are_linked_and_embedded(tmp_path):
     assert all(f"]({g.path.relative_to(files.markdown.parent).as_posix()})" in markdown for g in gifs)
     assert html.count('src="data:image/gif;base64,') == 2
     assert "Train" in gifs[0].caption and "Test New" in gifs[1].caption  # one task of each split the group has
+
+
+def test_learning_curves_against_cpu_time(tmp_path):
+    from PIL import Image
+
+    from bidexhd.report.curves import plot_curves
+
+    metrics = {"env_steps": [512.0, 1024.0], "cpu_s": [30.0, 61.0], "wall_s": [40.0, 80.0],
+               "r1@0.1": [0.0, 0.5], "r2@0.1": [0.0, 0.2], "mean_reward": [-1.0, -0.5]}
+    path = plot_curves([("ippo", metrics)], tmp_path / "cpu.png", x_axis="cpu_s")
+    assert Image.open(path).size[0] > 100
+    with pytest.raises(ValueError, match="x_axis"):
+        plot_curves([("ippo", metrics)], tmp_path / "bad.png", x_axis="iterations")
+    with pytest.raises(ValueError, match="no run"):  # a run that never logged CPU time has nothing to draw
+        plot_curves([("old", {k: v for k, v in metrics.items() if k != "cpu_s"})], tmp_path / "old.png", x_axis="cpu_s")
