@@ -35,6 +35,7 @@ from typing import Any
 
 import torch
 from torch import Tensor
+from tqdm import tqdm
 
 from bidexhd.algorithms.checkpoint import load_checkpoint, resolve_checkpoint
 from bidexhd.algorithms.run_log import metric_keys
@@ -48,7 +49,7 @@ Policy = Callable[[dict[str, Tensor]], dict[str, Tensor]]
 
 
 def evaluate_checkpoint(checkpoint: str | Path, *, taskset: str | Path | None = None, episodes: int = 4,
-                        nthread: int | None = None, seed: int = 0) -> dict[str, Any]:
+                        nthread: int | None = None, seed: int = 0, show_progress: bool = False) -> dict[str, Any]:
     if episodes < 1:
         raise ValueError("episodes must be at least 1")
     path = resolve_checkpoint(checkpoint)
@@ -56,7 +57,8 @@ def evaluate_checkpoint(checkpoint: str | Path, *, taskset: str | Path | None = 
     if payload.get("policy", "teacher") != "teacher":
         from bidexhd.algorithms.evaluate_student import evaluate_student
 
-        return evaluate_student(path, payload, taskset=taskset, episodes=episodes, nthread=nthread, seed=seed)
+        return evaluate_student(path, payload, taskset=taskset, episodes=episodes, nthread=nthread, seed=seed,
+                                show_progress=show_progress)
     config = TeacherConfig.from_dict(payload["config"])
     if config.torch_threads:
         torch.set_num_threads(config.torch_threads)
@@ -70,7 +72,7 @@ def evaluate_checkpoint(checkpoint: str | Path, *, taskset: str | Path | None = 
         env = BimanualEnv(loaded, len(tasks) * episodes, nthread=nthread, config=env_config, tasks=tasks,
                           device=config.device)
         try:
-            return first_episode_metrics(env, TeacherPool([run], env).label, seed)
+            return first_episode_metrics(env, TeacherPool([run], env).label, seed, show_progress)
         finally:
             env.close()
 
@@ -103,23 +105,26 @@ def evaluate_splits(tasks_by_split: dict[str, list[Task]], run_split: Callable[[
     return splits, unseen
 
 
-def first_episode_metrics(env: BimanualEnv, policy: Policy, seed: int) -> dict[str, Tensor]:
+def first_episode_metrics(env: BimanualEnv, policy: Policy, seed: int,
+                          show_progress: bool = False) -> dict[str, Tensor]:
     """Run `policy` (teacher observations -> actions per side) until every env has finished an episode; the
-    first episode's r1/r2 of each env, {key: (N,) tensor}."""
+    first episode's r1/r2 of each env, {key: (N,) tensor}. The progress bar counts the envs done."""
     n, keys = env.num_envs, metric_keys(env.config.thresholds)
     result = {k: torch.full((n,), math.nan) for k in keys}
     finished = torch.zeros(n, dtype=torch.bool)
     obs, _ = env.reset(seed=seed)
-    # an episode lasts at most episode_length steps, so every env is done by then; the margin is for safety
-    for _ in range(2 * env.config.episode_length + 2):
-        with torch.no_grad():
-            obs, _, terminated, truncated, info = env.step(policy(obs))
-        if "episode" in info:
-            ids = torch.nonzero((terminated["left"] | truncated["left"]).flatten()).flatten()  # the order reported
-            first = ~finished[ids]
-            for k in keys:
-                result[k][ids[first]] = info["episode"][k][first].float()
-            finished[ids] = True
-        if finished.all():
-            return result
+    with tqdm(total=n, desc="evaluating", unit="env", leave=False, disable=not show_progress) as bar:
+        # an episode lasts at most episode_length steps, so every env is done by then; the margin is for safety
+        for _ in range(2 * env.config.episode_length + 2):
+            with torch.no_grad():
+                obs, _, terminated, truncated, info = env.step(policy(obs))
+            if "episode" in info:
+                ids = torch.nonzero((terminated["left"] | truncated["left"]).flatten()).flatten()  # reported order
+                first = ~finished[ids]
+                for k in keys:
+                    result[k][ids[first]] = info["episode"][k][first].float()
+                finished[ids] = True
+                bar.update(int(finished.sum()) - bar.n)
+            if finished.all():
+                return result
     raise RuntimeError(f"{int((~finished).sum())} envs never finished an episode")

@@ -47,7 +47,7 @@ def load_students(payload: dict[str, Any]) -> tuple[Any, torch.nn.ModuleDict]:
 
 
 def evaluate_student(path: Path, payload: dict[str, Any], *, taskset: str | Path | None = None, episodes: int = 4,
-                     nthread: int | None = None, seed: int = 0) -> dict[str, Any]:
+                     nthread: int | None = None, seed: int = 0, show_progress: bool = False) -> dict[str, Any]:
     kind = payload["policy"]
     config, students = load_students(payload)
     if config.torch_threads:
@@ -63,7 +63,8 @@ def evaluate_student(path: Path, payload: dict[str, Any], *, taskset: str | Path
         env = BimanualEnv(loaded, len(tasks) * episodes, nthread=nthread, config=env_config, tasks=tasks)
         try:
             observer = StudentObservations(env, config.k_future, config.num_points, config.point_noise, seed)
-            return first_episode_metrics(env, lambda _: student_actions(students, observer.observe()), seed)
+            return first_episode_metrics(env, lambda _: student_actions(students, observer.observe()), seed,
+                                         show_progress)
         finally:
             env.close()
 

@@ -23,6 +23,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     evaluate.add_argument("--taskset", default=None, help="task-set file (default: the one the policy trained on)")
     evaluate.add_argument("--nthread", type=int, default=None, help="MuJoCo threads (default: all cores)")
     evaluate.add_argument("--seed", type=int, default=0, help="seed of the initial object noise")
+    evaluate.add_argument("--no-progress", action="store_true", help="no progress bar")
     evaluate.add_argument("--json", action="store_true", help="print the result JSON")
     evaluate.set_defaults(handler=evaluate_command)
 
@@ -31,7 +32,7 @@ def evaluate_command(args: argparse.Namespace) -> int:
     from bidexhd.algorithms.evaluate import evaluate_checkpoint
 
     result = evaluate_checkpoint(args.checkpoint, taskset=args.taskset, episodes=args.episodes,
-                                 nthread=args.nthread, seed=args.seed)
+                                 nthread=args.nthread, seed=args.seed, show_progress=not args.no_progress)
     out = Path(args.out) if args.out else run_directory(Path(result["checkpoint"])) / "evaluation.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")

@@ -43,7 +43,8 @@ train_bc_stage = _contract_stage("bidexhd.algorithms.bc_config", "BCConfig", "bi
 def evaluate_stage(stage: Stage, show_progress: bool) -> bool:
     from bidexhd.algorithms.evaluate import evaluate_checkpoint
 
-    result = evaluate_checkpoint(stage.run_dir, episodes=stage.settings["episodes"], nthread=stage.settings["nthread"])
+    result = evaluate_checkpoint(stage.run_dir, episodes=stage.settings["episodes"], nthread=stage.settings["nthread"],
+                                 show_progress=show_progress)
     write_json_atomic(stage.run_dir / "evaluation.json", result)
     return True
 
