@@ -103,3 +103,20 @@ def test_help(command, capsys):
     with pytest.raises(SystemExit) as exit_info:
         main([*command, "--help"])
     assert exit_info.value.code == 0 and "usage: bidexhd" in capsys.readouterr().out
+
+
+def test_tasks_whose_objects_start_at_their_reference_get_a_note(small_taskset, task):
+    from bidexhd.sim.retarget import Retargeter
+
+    scene = scene_for(small_taskset, task)
+    result = Retargeter(scene, ReplayConfig().retarget).retarget(task)
+    reports = [validate_task(scene, task, small_taskset.assets, ReplayConfig(stage1_distance=limit), result=result)
+               for limit in (0.0, 10.0)]
+    distances = reports[0].start_reference_distance
+    adr = scene.left.object_qpos_adr
+    assert distances["left"] == pytest.approx(
+        np.linalg.norm(scene.initial_qpos[adr : adr + 3] - task.trajectory["object_pos"][task.reference]))
+    assert min(distances.values()) > 0.0
+    assert "stage 1 needs no manipulation" not in reports[0].notes
+    assert "stage 1 needs no manipulation" in reports[1].notes
+    assert reports[0].valid == reports[1].valid  # a note, never a reason

@@ -48,6 +48,9 @@ class ReplayConfig:
     hand was (the human is 4-14 cm away in some tasks whose reference precedes a grasp)."""
     retarget: RetargetConfig = field(default_factory=RetargetConfig)
     """How the human hands are retargeted before the replay."""
+    stage1_distance: float = 0.1
+    """m: a task whose two objects both start within this distance of their reference positions gets a note
+    (not invalid): at ε_succ = this value (the paper's 0.1) its stage 1 is met by holding still."""
 
 
 @dataclass
@@ -77,6 +80,8 @@ class TaskReport:
     human_reference_gap: dict[str, float]
     """Per side: the demonstration's fingertips and palm to its object at the reference frame."""
     seconds: float
+    start_reference_distance: dict[str, float] = field(default_factory=dict)
+    """Per side: the object's initial position in the scene to its reference position x̂_0."""
 
 
 def geom_owner(scene: Scene) -> np.ndarray:
@@ -148,10 +153,26 @@ def human_gaps(task: Task, taskset_assets: dict, frame: int) -> dict[str, float]
     return gaps
 
 
+def start_reference_distances(scene: Scene, task: Task) -> dict[str, float]:
+    """Per side: how far (m) the side's object starts in the scene from its reference position."""
+    distances = {}
+    for side in leap.SIDES:
+        adr = getattr(scene, side).object_qpos_adr
+        reference = task.trajectory[f"{leap.HANDED_OBJECT[side]}_pos"][task.reference]
+        distances[side] = float(np.linalg.norm(scene.initial_qpos[adr : adr + 3] - reference))
+    return distances
+
+
 def judge(task: Task, result: RetargetResult, depth: np.ndarray, gaps: dict[str, float],
-          human: dict[str, float], config: ReplayConfig) -> tuple[list[str], list[str]]:
-    """(reasons the task is invalid, notes that do not invalidate it), human-readable."""
+          human: dict[str, float], config: ReplayConfig,
+          start: dict[str, float] | None = None) -> tuple[list[str], list[str]]:
+    """(reasons the task is invalid, notes that do not invalidate it), human-readable; `start`: the
+    start-to-reference distances per side."""
     reasons, notes, cm = [], [], 100.0
+    if start and all(start[side] <= config.stage1_distance for side in leap.SIDES):
+        notes.append(f"stage 1 needs no manipulation at ε_succ {config.stage1_distance * cm:.0f} cm: the objects "
+                     f"start {start['left'] * cm:.1f} / {start['right'] * cm:.1f} cm (left / right) from their "
+                     "reference positions")
     frames = segment_frames(task, config)
     for k, side in enumerate(leap.SIDES):
         obj, d = leap.HANDED_OBJECT[side], depth[frames, k]
@@ -190,7 +211,8 @@ def validate_task(scene: Scene, task: Task, assets: dict, config: ReplayConfig |
     result = result or Retargeter(scene, config.retarget).retarget(task)
     depth = penetrations(scene, task, result.joints)
     gaps, human = reference_gaps(scene, task, result.joints), human_gaps(task, assets, task.reference)
-    reasons, notes = judge(task, result, depth, gaps, human, config)
+    start_distance = start_reference_distances(scene, task)
+    reasons, notes = judge(task, result, depth, gaps, human, config, start_distance)
     frames, sides = segment_frames(task, config), leap.SIDES
     pos = np.stack([result.palm_position_error[s][frames] for s in sides], axis=1)
     rot = np.stack([result.palm_rotation_error[s][frames] for s in sides], axis=1)
@@ -203,6 +225,7 @@ def validate_task(scene: Scene, task: Task, assets: dict, config: ReplayConfig |
         share_missing=float(miss.any(axis=1).mean()),
         tip_error_median=float(np.median(np.concatenate([result.tip_error[s][frames].ravel() for s in sides]))),
         reference_gap=gaps, human_reference_gap=human, seconds=time.perf_counter() - start,
+        start_reference_distance=start_distance,
     )
 
 
@@ -231,12 +254,13 @@ def report_table(reports: list[TaskReport]) -> str:
     """Markdown table of the reports, one row per task."""
     cm = 100.0
     lines = ["| task | valid | max pen. (cm) | pen. frames | palm err. med/max (cm) | tip err. med (cm) | "
-             "ref. gap L/R (cm) | reason |", "|---|---|---|---|---|---|---|---|"]
+             "ref. gap L/R (cm) | start→ref. L/R (cm) | reason |", "|---|---|---|---|---|---|---|---|---|"]
     for r in reports:
         gap = "/".join(f"{r.reference_gap[s] * cm:.1f}" for s in leap.SIDES)
+        start = "/".join(f"{r.start_reference_distance[s] * cm:.1f}" for s in leap.SIDES) or "—"
         lines.append(f"| {r.task_id} | {'yes' if r.valid else 'no'} | {r.max_penetration * cm:.1f} | "
                      f"{r.share_penetrating:.0%} | {r.palm_error_median * cm:.1f}/{r.palm_error_max * cm:.1f} | "
-                     f"{r.tip_error_median * cm:.1f} | {gap} | {r.reason or '—'} |")
+                     f"{r.tip_error_median * cm:.1f} | {gap} | {start} | {r.reason or '—'} |")
     return "\n".join(lines) + "\n"
 
 
@@ -250,6 +274,9 @@ def write_reports(reports: list[TaskReport], directory: str | Path, stem: str, c
     json_path, md_path = directory / f"{stem}.validation.json", directory / f"{stem}.validation.md"
     json_path.write_text(json.dumps(payload, indent=2) + "\n")
     embodiments = ", ".join(sorted({r.embodiment for r in reports}))
-    md_path.write_text(f"# Replay validation of {stem} ({embodiments})\n\n{passed} of {len(reports)} tasks valid.\n\n"
+    trivial = sum("stage 1 needs no manipulation" in r.notes for r in reports)
+    md_path.write_text(f"# Replay validation of {stem} ({embodiments})\n\n{passed} of {len(reports)} tasks valid; "
+                       f"in {trivial} both objects start within {config.stage1_distance * 100:.0f} cm of their "
+                       "reference positions (stage 1 met by holding still; see notes in the JSON).\n\n"
                        + report_table(reports))
     return [json_path, md_path]
