@@ -28,7 +28,7 @@ from bidexhd.algorithms.checkpoint import checkpoint_path, save_checkpoint
 from bidexhd.algorithms.distributed import SINGLE_PROCESS, DistributedContext, init_distributed
 from bidexhd.algorithms.env_adapters import finite
 from bidexhd.algorithms.interrupts import StopRequest
-from bidexhd.algorithms.run_end import final_checkpoint
+from bidexhd.algorithms.run_end import close_all, end_iteration, final_checkpoint
 from bidexhd.algorithms.run_log import EpisodeStats, RunLog, metric_keys
 from bidexhd.algorithms.student_config import StudentConfig
 from bidexhd.algorithms.student_policy import build_students, student_actions
@@ -185,17 +185,14 @@ def run_dagger(config: StudentConfig, run_dir: str | Path, *, resume: bool = Fal
                 bar.update(1)
                 bar.set_postfix(fps=f"{row['fps']:.0f}", r1=f"{means['r1@0.1']:.3f}", r2=f"{means['r2@0.1']:.3f}",
                                 mse=f"{row['action_mse']:.4f}", eps=stats.episodes, refresh=False)
-                if rank.is_main and config.checkpoint_interval > 0 and completed % config.checkpoint_interval == 0:
-                    saved = save(completed)
-                if rank.any_rank(stop.requested):
+                saved, stopping = end_iteration(rank, config.checkpoint_interval, completed, saved, save,
+                                                stop.requested)
+                if stopping:
                     interrupted = True
                     break
         except KeyboardInterrupt:
             interrupted = True
         finally:
-            bar.close()
-            if log is not None:
-                log.close()
-            env.close()
+            close_all(bar, log, env)
     saved = final_checkpoint(rank, run_dir, completed, saved, save, interrupted)
     return TrainResult(run_dir, saved, completed, env_steps, interrupted, stats.means())

@@ -21,3 +21,19 @@ def final_checkpoint(rank: DistributedContext, run_dir: Path, completed: int, sa
     if not interrupted:  # after an interrupt the ranks may stand at different steps: a barrier could hang
         rank.barrier()
     return saved
+
+
+def end_iteration(rank: DistributedContext, interval: int, completed: int, saved: Path | None,
+                  save: Callable[[int], Path], stop_requested: bool) -> tuple[Path | None, bool]:
+    """(latest checkpoint, stop now?) after iteration `completed`: rank 0 saves every `interval` iterations
+    (0: never), and a stop asked on any rank stops all of them at the same iteration."""
+    if rank.is_main and interval > 0 and completed % interval == 0:
+        saved = save(completed)
+    return saved, rank.any_rank(stop_requested)
+
+
+def close_all(*resources) -> None:
+    """Close the progress bar, run log and env of a loop (None entries are skipped)."""
+    for resource in resources:
+        if resource is not None:
+            resource.close()

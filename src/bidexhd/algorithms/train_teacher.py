@@ -39,7 +39,7 @@ from bidexhd.algorithms.checkpoint import (
 from bidexhd.algorithms.distributed import init_distributed
 from bidexhd.algorithms.env_adapters import finite
 from bidexhd.algorithms.interrupts import StopRequest
-from bidexhd.algorithms.run_end import final_checkpoint
+from bidexhd.algorithms.run_end import close_all, end_iteration, final_checkpoint
 from bidexhd.algorithms.run_log import EpisodeStats, RunLog, metric_keys
 from bidexhd.algorithms.teacher_config import TeacherConfig
 from bidexhd.sim.env import BimanualEnv
@@ -170,9 +170,9 @@ def train_teacher(config: TeacherConfig, run_dir: str | Path, *, resume: bool = 
                 bar.update(1)
                 bar.set_postfix(fps=f"{row['fps']:.0f}", env_fps=f"{row['env_fps']:.0f}", r1=f"{means['r1@0.1']:.3f}",
                                 r2=f"{means['r2@0.1']:.3f}", eps=stats.episodes, refresh=False)
-                if rank.is_main and config.checkpoint_interval > 0 and completed % config.checkpoint_interval == 0:
-                    saved = save(completed)
-                if rank.any_rank(stop.requested):
+                saved, stopping = end_iteration(rank, config.checkpoint_interval, completed, saved, save,
+                                                stop.requested)
+                if stopping:
                     interrupted = True
                     break
         except KeyboardInterrupt:
@@ -180,10 +180,7 @@ def train_teacher(config: TeacherConfig, run_dir: str | Path, *, resume: bool = 
             # it came during that update
             interrupted = True
         finally:
-            bar.close()
-            if log is not None:
-                log.close()
-            env.close()
+            close_all(bar, log, env)
     saved = final_checkpoint(rank, run_dir, completed, saved, save, interrupted)
     return TrainResult(run_dir, saved, completed, env_steps, interrupted, stats.means())
 
