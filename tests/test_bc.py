@@ -90,3 +90,11 @@ def test_train_bc_writes_the_run_layout_and_evaluates_as_bc(tmp_path):
     evaluation = evaluate_checkpoint(tmp_path, episodes=1, nthread=1)
     assert evaluation["policy"] == "bc" and evaluation["algo"] == "bc" and evaluation["category"] == "pour"
     assert evaluation["splits"]["train"]["num_tasks"] == 2
+
+
+def test_bc_refuses_torchrun(monkeypatch, capsys):
+    from bidexhd.cli.main import main
+
+    monkeypatch.setenv("WORLD_SIZE", "2")
+    assert main(["train", "bc", "--category", "lift", "--taskset", "missing.npz"]) == 2
+    assert "without torchrun" in capsys.readouterr().err

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 from pathlib import Path
 
 from bidexhd.cli.output import parse_group, print_json
@@ -124,6 +125,8 @@ def bc_config_from_args(args: argparse.Namespace):
 
 
 def bc_command(args: argparse.Namespace) -> int:
+    if int(os.environ.get("WORLD_SIZE", "1")) > 1:  # every rank would write the same run directory
+        raise ValueError("`train bc` runs in one process: start it without torchrun")
     from bidexhd.algorithms.train_bc import resume_bc_config, train_bc
 
     config = bc_config_from_args(args)
