@@ -28,7 +28,7 @@ from bidexhd.algorithms.checkpoint import checkpoint_path, save_checkpoint
 from bidexhd.algorithms.distributed import SINGLE_PROCESS, DistributedContext, init_distributed
 from bidexhd.algorithms.env_adapters import finite
 from bidexhd.algorithms.interrupts import StopRequest
-from bidexhd.algorithms.run_end import close_all, end_iteration, final_checkpoint
+from bidexhd.algorithms.run_end import close_all, end_iteration, final_checkpoint, pooled_row
 from bidexhd.algorithms.run_log import EpisodeStats, RunLog, metric_keys
 from bidexhd.algorithms.student_config import StudentConfig
 from bidexhd.algorithms.student_policy import build_students, student_actions
@@ -168,22 +168,17 @@ def run_dagger(config: StudentConfig, run_dir: str | Path, *, resume: bool = Fal
                 students.train()
                 train_loss = imitate(students, optimizer, torch.stack(observations), torch.stack(labels), config,
                                      config.learning_epochs, config.mini_batches, rank)
-                for episode in rank.gathered(finished):  # every rank's episodes, so all ranks hold the same stats
-                    stats.add(episode)
                 completed, env_steps = iteration + 1, env_steps + n * config.rollouts * rank.world_size
-                elapsed, means = time.perf_counter() - began, stats.means()
-                # blow-ups and throughputs add up over the ranks, rewards and errors average
-                totals = rank.summed({"blowups": blowups, "env_fps": n * config.rollouts / max(env_time, 1e-9),
-                                      "fps": n * config.rollouts / max(elapsed, 1e-9)})
-                row = {"iteration": completed, "env_steps": env_steps, "wall_s": wall_before + time.perf_counter() - t0,
-                       "episodes": stats.episodes, **means, "blowups": int(totals["blowups"]),
-                       "env_fps": totals["env_fps"], "fps": totals["fps"], **rank.averaged(
-                           {"mean_reward": reward_sum / config.rollouts, "action_mse": squared_error / config.rollouts,
-                            "train_loss": train_loss, "expert_share": expert_steps / (n * config.rollouts)})}
+                row = {**pooled_row(rank, stats, finished, completed=completed, env_steps=env_steps,
+                                    wall_s=wall_before + time.perf_counter() - t0, steps=n * config.rollouts,
+                                    blowups=blowups, env_time=env_time, elapsed=time.perf_counter() - began),
+                       **rank.averaged({"mean_reward": reward_sum / config.rollouts,
+                                        "action_mse": squared_error / config.rollouts, "train_loss": train_loss,
+                                        "expert_share": expert_steps / (n * config.rollouts)})}
                 if log is not None:
                     log.row(row, {})
                 bar.update(1)
-                bar.set_postfix(fps=f"{row['fps']:.0f}", r1=f"{means['r1@0.1']:.3f}", r2=f"{means['r2@0.1']:.3f}",
+                bar.set_postfix(fps=f"{row['fps']:.0f}", r1=f"{row['r1@0.1']:.3f}", r2=f"{row['r2@0.1']:.3f}",
                                 mse=f"{row['action_mse']:.4f}", eps=stats.episodes, refresh=False)
                 saved, stopping = end_iteration(rank, config.checkpoint_interval, completed, saved, save,
                                                 stop.requested)

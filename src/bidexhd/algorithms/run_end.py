@@ -1,4 +1,5 @@
-"""How a training loop ends, shared by teachers and students: the last checkpoint, written by rank 0 only."""
+"""The bookkeeping that closes each iteration and the whole run, shared by the teacher and student loops:
+the metrics row pooled over ranks, periodic and final checkpoints (rank 0 writes them), the stop decision."""
 
 from __future__ import annotations
 
@@ -7,6 +8,20 @@ from pathlib import Path
 
 from bidexhd.algorithms.checkpoint import checkpoint_path
 from bidexhd.algorithms.distributed import DistributedContext
+from bidexhd.algorithms.run_log import EpisodeStats
+
+
+def pooled_row(rank: DistributedContext, stats: EpisodeStats, finished: list[dict], *, completed: int,
+               env_steps: int, wall_s: float, steps: int, blowups: int, env_time: float, elapsed: float) -> dict:
+    """The metrics.csv columns every loop writes after iteration `completed`. Every rank's `finished` episodes
+    enter `stats` first, so all ranks hold the same r1/r2; `steps` (this rank's env steps of the iteration),
+    blow-ups and throughputs add up over the ranks."""
+    for episode in rank.gathered(finished):
+        stats.add(episode)
+    totals = rank.summed({"blowups": blowups, "env_fps": steps / max(env_time, 1e-9),
+                          "fps": steps / max(elapsed, 1e-9)})
+    return {"iteration": completed, "env_steps": env_steps, "wall_s": wall_s, "episodes": stats.episodes,
+            **stats.means(), "blowups": int(totals["blowups"]), "env_fps": totals["env_fps"], "fps": totals["fps"]}
 
 
 def final_checkpoint(rank: DistributedContext, run_dir: Path, completed: int, saved: Path | None,

@@ -39,7 +39,7 @@ from bidexhd.algorithms.checkpoint import (
 from bidexhd.algorithms.distributed import init_distributed
 from bidexhd.algorithms.env_adapters import finite
 from bidexhd.algorithms.interrupts import StopRequest
-from bidexhd.algorithms.run_end import close_all, end_iteration, final_checkpoint
+from bidexhd.algorithms.run_end import close_all, end_iteration, final_checkpoint, pooled_row
 from bidexhd.algorithms.run_log import EpisodeStats, RunLog, metric_keys
 from bidexhd.algorithms.teacher_config import TeacherConfig
 from bidexhd.sim.env import BimanualEnv
@@ -151,25 +151,19 @@ def train_teacher(config: TeacherConfig, run_dir: str | Path, *, resume: bool = 
                     blowups += info["blowups"]
                     reward_sum += float(sum(finite(v).mean() for v in info["reward_terms"]["r_total"].values()))
                     _accumulate(terms, info["reward_terms"])
-                for episode in rank.gathered(finished):  # every rank's episodes, so all ranks hold the same stats
-                    stats.add(episode)
                 completed, env_steps = iteration + 1, env_steps + steps_per_iteration * rank.world_size
-                elapsed, means = time.perf_counter() - began, stats.means()
-                # blow-ups and throughputs add up over the ranks, rewards average
-                totals = rank.summed({"blowups": blowups, "env_fps": steps_per_iteration / max(env_time, 1e-9),
-                                      "fps": steps_per_iteration / max(elapsed, 1e-9)})
-                row = {"iteration": completed, "env_steps": env_steps, "wall_s": wall_before + time.perf_counter() - t0,
-                       "episodes": stats.episodes, **means,
+                row = {**pooled_row(rank, stats, finished, completed=completed, env_steps=env_steps,
+                                    wall_s=wall_before + time.perf_counter() - t0, steps=steps_per_iteration,
+                                    blowups=blowups, env_time=env_time, elapsed=time.perf_counter() - began),
                        "mean_reward": rank.averaged({"r": reward_sum / config.rollouts})["r"],
-                       "blowups": int(totals["blowups"]), "env_fps": totals["env_fps"], "fps": totals["fps"],
                        "cpu_s": cpu_before + time.process_time() - c0}
                 term_means = rank.averaged({t: {s: v / config.rollouts for s, v in sides.items()}
                                             for t, sides in terms.items()})
                 if log is not None:
                     log.row(row, term_means)
                 bar.update(1)
-                bar.set_postfix(fps=f"{row['fps']:.0f}", env_fps=f"{row['env_fps']:.0f}", r1=f"{means['r1@0.1']:.3f}",
-                                r2=f"{means['r2@0.1']:.3f}", eps=stats.episodes, refresh=False)
+                bar.set_postfix(fps=f"{row['fps']:.0f}", env_fps=f"{row['env_fps']:.0f}", r1=f"{row['r1@0.1']:.3f}",
+                                r2=f"{row['r2@0.1']:.3f}", eps=stats.episodes, refresh=False)
                 saved, stopping = end_iteration(rank, config.checkpoint_interval, completed, saved, save,
                                                 stop.requested)
                 if stopping:
