@@ -165,10 +165,6 @@ def k_table(evals: Sequence[Evaluation], epsilon: float = DEFAULT_EPSILON) -> Ta
                  ["Metric (%)", *(f"K = {k}" for k in K_VALUES)], _transpose(columns))
 
 
-def all_tables(evals: Sequence[Evaluation]) -> list[Table]:
-    return [table1(evals), *subtask_tables(evals), *category_tables(evals), epsilon_table(evals), k_table(evals)]
-
-
 def _transpose(columns: list[list[str]]) -> list[list[str]]:
     return [[header, *(column[i] for column in columns)] for i, header in enumerate(METRIC_HEADERS)]
 
