@@ -93,6 +93,19 @@ def test_resume_restores_the_saved_state_and_continues(tmp_path):
     assert [r["iteration"] for r in read_rows(tmp_path)] == ["1", "2", "3"]
 
 
+def test_a_cpu_budget_stops_the_run_with_a_checkpoint_and_a_resume_may_raise_it(tmp_path):
+    spent = train_teacher(tiny_config(iterations=50, checkpoint_interval=0, cpu_budget_minutes=1e-9), tmp_path,
+                          show_progress=False)
+    assert not spent.interrupted and spent.iteration == 1  # the budget is checked after each iteration
+    assert spent.checkpoint == latest_checkpoint(tmp_path)
+    cpu_s = torch.load(spent.checkpoint, weights_only=True)["cpu_s"]
+    assert cpu_s > 0 and float(read_rows(tmp_path)[-1]["cpu_s"]) == pytest.approx(cpu_s, rel=0.5)
+    raised = train_teacher(resume_config(tmp_path, iterations=3, cpu_budget_minutes=1e3), tmp_path, resume=True,
+                           show_progress=False)
+    assert raised.iteration == 3
+    assert torch.load(raised.checkpoint, weights_only=True)["cpu_s"] > cpu_s  # summed over the resume
+
+
 def test_resume_refuses_another_configuration_and_fresh_runs_refuse_old_directories(tmp_path):
     train_teacher(tiny_config(iterations=1), tmp_path, show_progress=False)
     with pytest.raises(ValueError, match="already holds checkpoints"):

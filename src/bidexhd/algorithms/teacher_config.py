@@ -76,6 +76,9 @@ class TeacherConfig:
     """Bootstrap values at time-outs (public code: no)."""
     checkpoint_interval: int = 500
     """Write a checkpoint every this many iterations (public code's save_interval); 0: only at the end."""
+    cpu_budget_minutes: float | None = None
+    """Stop (with a checkpoint) once the run's process CPU time, summed over resumes, reaches this; None: no
+    limit. CPU time rather than wall time, so that budgets compare on a shared machine."""
     seed: int = 0
     """Seed of torch, numpy, Python and the env's reset noise."""
     ablation: Literal["none", "no-stage1", "no-gc", "no-bonus"] = "none"

@@ -45,8 +45,8 @@ from bidexhd.algorithms.teacher_config import TeacherConfig
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.tasks.taskset import TaskSet
 
-# fields a resumed run may change: it can be extended and checkpoint more or less often
-RESUMABLE_CHANGES = ("iterations", "checkpoint_interval")
+# fields a resumed run may change: it can be extended (in iterations or CPU time) and checkpoint more or less often
+RESUMABLE_CHANGES = ("iterations", "checkpoint_interval", "cpu_budget_minutes")
 
 
 @dataclass
@@ -169,6 +169,8 @@ def train_teacher(config: TeacherConfig, run_dir: str | Path, *, resume: bool = 
                 if stopping:
                     interrupted = True
                     break
+                if _budget_spent(rank, config.cpu_budget_minutes, row["cpu_s"]):
+                    break
         except KeyboardInterrupt:
             # a second signal, or an interrupt from inside a step: the agent holds the last update's weights, unless
             # it came during that update
@@ -177,6 +179,11 @@ def train_teacher(config: TeacherConfig, run_dir: str | Path, *, resume: bool = 
             close_all(bar, log, env)
     saved = final_checkpoint(rank, run_dir, completed, saved, save, interrupted)
     return TrainResult(run_dir, saved, completed, env_steps, interrupted, stats.means())
+
+
+def _budget_spent(rank, budget_minutes: float | None, cpu_s: float) -> bool:
+    """Whether rank 0's CPU time reached the budget; every rank gets rank 0's answer, so all stop together."""
+    return budget_minutes is not None and rank.any_rank(rank.is_main and cpu_s >= 60.0 * budget_minutes)
 
 
 def _accumulate(total: dict[str, dict[str, float]], terms: dict[str, dict[str, torch.Tensor]]) -> None:

@@ -46,6 +46,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     teacher.add_argument("--ablation", choices=("none", "no-stage1", "no-gc", "no-bonus"), default="none")
     teacher.add_argument("--checkpoint-interval", type=int, default=None,
                          help="iterations between checkpoints (default 500; 0: only at the end)")
+    teacher.add_argument("--cpu-budget-minutes", type=float, default=None,
+                         help="stop with a checkpoint once the run's CPU time (summed over resumes) reaches this")
     teacher.add_argument("--net", type=parse_net, default="paper",
                          help="MLP widths: paper (1024,1024,512,512), cpu (256,256,128), tiny (32,32) or 'a,b,...'")
     teacher.add_argument("--nthread", type=int, default=None, help="MuJoCo threads (default: all cores)")
@@ -76,7 +78,7 @@ def config_from_args(args: argparse.Namespace):
         iterations=args.iterations if args.iterations is not None else defaults.iterations,
         checkpoint_interval=(args.checkpoint_interval if args.checkpoint_interval is not None
                              else defaults.checkpoint_interval),
-        hidden_sizes=net, ablation=args.ablation, seed=args.seed, device=args.device,
+        cpu_budget_minutes=args.cpu_budget_minutes, hidden_sizes=net, ablation=args.ablation, seed=args.seed, device=args.device,
         torch_threads=args.torch_threads or None,
         env_overrides={**dict(parse_override(text) for text in args.env),
                        **({"backend": args.backend} if args.backend else {})})
@@ -91,13 +93,14 @@ def teacher_command(args: argparse.Namespace) -> int:
     config = config_from_args(args)
     out = Path(args.out or f"runs/teacher/{config.group_name}-{config.algo}-{config.ablation}-s{config.seed}")
     if args.resume:
-        saved = resume_config(out, iterations=args.iterations, checkpoint_interval=args.checkpoint_interval)
+        saved = resume_config(out, iterations=args.iterations, checkpoint_interval=args.checkpoint_interval,
+                              cpu_budget_minutes=args.cpu_budget_minutes)
         if saved is None:
             print(f"--resume: no checkpoint in {out} yet; starting a new run")
         else:
             config = saved
-            print(f"resuming {out} ({config.algo}, group {config.group}); options other than --iterations and "
-                  "--checkpoint-interval come from the checkpoint")
+            print(f"resuming {out} ({config.algo}, group {config.group}); options other than --iterations, "
+                  "--checkpoint-interval and --cpu-budget-minutes come from the checkpoint")
     result = train_teacher(config, out, resume=args.resume, show_progress=not args.no_progress)
     if not rank.is_main:  # rank 0 reports for the whole run
         return 130 if result.interrupted else 0
