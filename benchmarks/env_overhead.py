@@ -1,5 +1,5 @@
 """What `BimanualEnv.step` costs besides the physics: the physics is stubbed out (the state stays put), and the
-env's own stages are timed per call. Optionally compares the eager reward with `torch.compile`.
+env's own stages are timed per call, with the torch post-step and with the fused (numba) one. Optionally compares the eager reward with `torch.compile`.
 
 Usage: .venv/bin/python benchmarks/env_overhead.py --taskset /tmp/tasks.npz [--num-envs 16 64] [--compile-reward]
 Medians over `--repeats` × 50 steps, one torch thread, random actions.
@@ -15,23 +15,27 @@ import numpy as np
 import torch
 
 from bidexhd.sim.env import BimanualEnv
+from bidexhd.sim.env_config import EnvConfig
 from bidexhd.sim.reward import RewardConfig, side_reward
 from bidexhd.tasks.taskset import TaskSet
 
-STAGES = ("controls", "_read", "_rewards", "_fell", "_observations")
+STAGES = {False: ("controls", "_read", "_rewards", "_fell", "_observations"),
+          True: ("controls", "_post_step", "_observations")}
 
 
-def stage_costs(taskset: TaskSet, num_envs: int, repeats: int) -> dict[str, float]:
-    """Median µs per call of env.step (physics stubbed) and of each of its stages."""
-    env = BimanualEnv(taskset, num_envs, nthread=1, tasks=taskset.select())
+def stage_costs(taskset: TaskSet, num_envs: int, repeats: int, fused: bool) -> dict[str, float]:
+    """Median µs per call of env.step (physics stubbed) and of each of its stages, with the fused CPU step or the
+    torch code."""
+    env = BimanualEnv(taskset, num_envs, nthread=1, tasks=taskset.select(),
+                      config=EnvConfig(fused_cpu_step=fused))
     generator = torch.Generator().manual_seed(0)
     actions = [{s: torch.rand(num_envs, 22, generator=generator) * 2 - 1 for s in env.agents} for _ in range(50)]
     env.reset(seed=0)
     for action in actions[:5]:
         env.step(action)
     env.physics.step = lambda ctrl: np.zeros(num_envs, dtype=bool)
-    times: dict[str, list[float]] = {name: [] for name in ("step", *STAGES)}
-    for name in STAGES:
+    times: dict[str, list[float]] = {name: [] for name in ("step", *STAGES[fused])}
+    for name in STAGES[fused]:
         method = getattr(env, name)
 
         def timed(*args, _method=method, _name=name, **kwargs):
@@ -86,8 +90,10 @@ def main() -> None:
     torch.set_num_threads(1)
     taskset = TaskSet.load(args.taskset)
     for n in args.num_envs:
-        costs = stage_costs(taskset, n, args.repeats)
-        print(f"num_envs {n}: " + "  ".join(f"{name} {us:.0f} µs" for name, us in costs.items()))
+        for fused in (False, True):
+            costs = stage_costs(taskset, n, args.repeats, fused)
+            label = "fused" if fused else "torch"
+            print(f"num_envs {n} {label}: " + "  ".join(f"{name} {us:.0f} µs" for name, us in costs.items()))
     if args.compile_reward:
         eager, compiled, seconds = reward_compile_speedup(2 * args.num_envs[0])
         print(f"side_reward on {2 * args.num_envs[0]} rows: eager {eager:.0f} µs, compiled {compiled:.0f} µs "

@@ -71,7 +71,7 @@ def test_reward_terms_match_the_observed_state(taskset):
     env = BimanualEnv(taskset, 3, nthread=1)
     env.reset(seed=0)
     _, rewards, _, _, info = env.step({s: torch.zeros(3, 22) for s in env.agents})
-    q = env._quantities
+    q = env.quantities()
     centre, palm, tips = q["centre"], q["palm_pos"], q["fingertips"]
     expected_appro = -(palm - centre).norm(dim=1) - 2.0 * (tips - centre[:, None]).norm(dim=2).sum(1)
     appro = torch.cat([info["reward_terms"]["r_appro"]["left"], info["reward_terms"]["r_appro"]["right"]])

@@ -20,6 +20,7 @@ import torch
 from torch import Tensor
 
 from bidexhd.sim.env_config import EnvConfig
+from bidexhd.sim.fused_post_step import FusedPostStep
 from bidexhd.sim.leap_constants import HAND_DOF, WRIST_DOF
 from bidexhd.sim.metrics import EpisodeMetrics
 from bidexhd.sim.observations import SENSOR_BLOCKS, observation_layout, side_observation
@@ -80,6 +81,8 @@ class BimanualEnv:
         self.observation_size = sum(size for _, size in self.layout)
         self.action_size = ACTION_SIZE
         self._quantities: dict[str, Tensor] | None = None
+        # CPU: the post-physics work in one compiled pass (fused_step); the torch code below is its definition
+        self._fused = FusedPostStep(self) if self.backend == "cpu" and self.config.fused_cpu_step else None
 
     def _build_indices(self) -> None:
         """Gather indices that read both sides' joints and sensors in one indexing operation each."""
@@ -121,8 +124,8 @@ class BimanualEnv:
         self.prev_action = self._stack(action.to(self.device))
         blown = torch.as_tensor(self.physics.step(ctrl), device=self.device)
         self.episode_step += 1
-        terms = self._rewards(self._read())
-        terminated = self.stages.finished(self.task_data.track_length) | self._fell() | blown
+        terms, ended = self._post_step()
+        terminated = ended | blown
         truncated = (self.episode_step >= self.config.episode_length) & ~terminated
         done = terminated | truncated
         info = {"reward_terms": {k: self._split(v) for k, v in terms.items() if k.startswith("r_")},
@@ -145,6 +148,10 @@ class BimanualEnv:
     def quantities(self) -> dict[str, Tensor]:
         """The current step's joint and sensor quantities, stacked (2N, ·): what the observations are built from
         (the student's observation is computed from the same dict)."""
+        if self._fused is not None:
+            if self._fused.observations is None:
+                self._fused.run(advance=False)
+            return self._fused.quantities()
         return self._quantities or self._read()
 
     def close(self) -> None:
@@ -190,6 +197,8 @@ class BimanualEnv:
         self.episode_step[ids] = 0
         self.stages.reset(ids)
         self._quantities = None
+        if self._fused is not None:
+            self._fused.invalidate()
 
     def _read(self) -> dict[str, Tensor]:
         """Both sides' joint and sensor quantities as stacked (2N, ·) tensors."""
@@ -210,6 +219,13 @@ class BimanualEnv:
         out["centre"] = out["obj_pos"] + quat_rotate(out["obj_quat"], grasp_local)
         self._quantities = out
         return out
+
+    def _post_step(self) -> tuple[dict[str, Tensor], Tensor]:
+        """After the physics: advance stages and metrics, score the reward; (terms (2N,), ended (N,) bool)."""
+        if self._fused is not None:
+            return self._fused.run(advance=True)
+        terms = self._rewards(self._read())
+        return terms, self.stages.finished(self.task_data.track_length) | self._fell()
 
     def _stage2_rows(self) -> Tensor:
         return _both_sides(self.stages.stage2)
@@ -240,6 +256,10 @@ class BimanualEnv:
         return lost[: self.num_envs] | lost[self.num_envs :]
 
     def _observations(self) -> dict[str, Tensor]:
+        if self._fused is not None:
+            if self._fused.observations is None:
+                self._fused.run(advance=False)
+            return self._split(self._fused.observations)
         q = self._quantities or self._read()
         extra = {}
         if self.config.include_targets:

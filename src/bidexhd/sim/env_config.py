@@ -58,6 +58,10 @@ class EnvConfig:
     backend: Literal["cpu", "warp"] = "cpu"
     """Physics: "cpu" (mujoco.rollout threads, one model per task) or "warp" (MuJoCo Warp on the env's torch
     device, all tasks in one batched model; `pip install -e .[warp]`)."""
+    fused_cpu_step: bool = True
+    """CPU backend: read the state, score the reward, advance stages and metrics and build the observations in
+    one numba-compiled pass (sim/fused_step.py) instead of ~300 eager torch operations; same results (tested).
+    False runs the torch code, which the Warp backend always uses."""
     warp: WarpConfig = field(default_factory=WarpConfig)
     """Contact and constraint buffer sizes and CUDA-graph use of the "warp" backend."""
 

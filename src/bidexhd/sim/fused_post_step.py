@@ -1,0 +1,70 @@
+"""`FusedPostStep`: the torch face of `fused_step.post_step` for a CPU `BimanualEnv`.
+
+It gathers the kernel's constant inputs once, views the env's stage and metric tensors as numpy arrays (the
+kernel updates them in place, so they must keep their storage: StageTracker.reset and EpisodeMetrics.finish
+assign in place), and hands the step's results back as torch tensors that share the kernel's fresh arrays.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from bidexhd.sim import fused_step as kernel
+from bidexhd.sim.observations import SENSOR_BLOCKS
+
+
+class FusedPostStep:
+    def __init__(self, env):
+        self.env, n, data = env, env.num_envs, env.task_data
+        self.params = kernel.params_from_config(env.config, env.scene.table_height,
+                                                tuple(env._workspace_centre.tolist()))
+        nq = env.physics.qpos_slice.start  # state columns: time, qpos, qvel, ...
+        self.layout = kernel.Layout(
+            qpos_cols=env._qpos_index.numpy() + nq, qvel_cols=env._dof_index.numpy() + env.physics.qvel_slice.start,
+            sensor_cols=env._sensor_index.numpy(), low=env._low.numpy(), span=(env._high - env._low).numpy())
+        local = data.grasp_centre_local if env.config.reward.use_grasp_centre else data.geometric_centre_local
+        self.task = kernel.TaskArrays(
+            centre_local=local.numpy(), reference_pos=data.reference_pos.numpy(),
+            reference_quat=data.reference_quat.numpy(), track_pos=data.track_pos.numpy(),
+            track_length=data.track_length.numpy(), frequency=data.tracking_frequency.numpy(),
+            identifier=data.identifier.numpy(), initial_pos=env.initial_obj_pos.numpy())
+        st, me = env.stages, env.metrics
+        self.stages = kernel.StageArrays(st.consecutive.numpy(), st.step.numpy(), st.reach_step.numpy(),
+                                         st.stage2.numpy())
+        self.metrics = kernel.MetricArrays(me._eps.numpy().ravel(), me.run.numpy(), me.r1.numpy(), me.hits.numpy(),
+                                           me.pending.numpy(), me.index.numpy(), me.length.numpy())
+        self._shapes = (2 * n, env.observation_size, n)
+        self.observations: Tensor | None = None
+        self._quantities: np.ndarray | None = None
+
+    def run(self, advance: bool) -> tuple[dict[str, Tensor], Tensor]:
+        """Run the kernel on the physics' current state: (reward terms {name: (2N,)}, ended (N,) bool); with
+        `advance` False only the observations are refreshed (the terms are then not meaningful)."""
+        rows, size, n = self._shapes
+        out = kernel.Outputs(np.empty((rows, kernel.QUANTITY_SIZE), np.float32), np.empty((rows, size), np.float32),
+                             np.zeros((rows, len(kernel.TERMS)), np.float32), np.zeros(n, np.bool_))
+        physics = self.env.physics
+        kernel.post_step(advance, physics.state, physics.sensordata, self.params, self.layout, self.task,
+                         self.stages, self.metrics, self.env.prev_action.numpy(), out)
+        self.observations, self._quantities = torch.from_numpy(out.observations), out.quantities
+        terms = torch.from_numpy(out.terms)
+        return {name: terms[:, j] for j, name in enumerate(kernel.TERMS)}, torch.from_numpy(out.ended)
+
+    def quantities(self) -> dict[str, Tensor]:
+        """The last run's quantities in BimanualEnv._read's keys and shapes (views, no copies)."""
+        q = torch.from_numpy(self._quantities)
+        out = {"joint_pos_scaled": q[:, : kernel.JOINTS], "joint_vel": q[:, kernel.JOINTS : 2 * kernel.JOINTS]}
+        start = kernel.SENSOR_START
+        for name, size in SENSOR_BLOCKS:
+            out[name] = q[:, start : start + size]
+            start += size
+        tips = kernel.SENSOR_START + kernel.TIPS
+        out["fingertips"] = q[:, tips : tips + 12].reshape(-1, 4, 3)
+        out["centre"] = q[:, kernel.CENTRE_START : kernel.CENTRE_START + 3]
+        return out
+
+    def invalidate(self) -> None:
+        """Some envs were restarted: the cached observations no longer hold."""
+        self.observations = self._quantities = None

@@ -1,0 +1,297 @@
+"""The CPU backend's post-physics work of one control step in one compiled loop (numba).
+
+`BimanualEnv` on the CPU backend spends, besides the physics, a few hundred eager torch operations per control
+step on the state read, the two-stage reward, the stage machine, r1/r2 and the observations: ~0.7 ms whatever the
+batch size, against ~2.6 ms of physics for 16 worlds (BENCHMARKS.md). This module does the same work in one
+numba-compiled pass over the envs, writing into numpy arrays that torch views without copying.
+
+The torch code (`reward.side_reward`, `StageTracker`, `EpisodeMetrics`, `observations.side_observation`) stays
+the definition: it runs on the Warp backend and with `EnvConfig.fused_cpu_step=False`, and
+tests/test_fused_step.py asserts that both give the same observations, rewards, stages, terminations and
+metrics, step by step, on real tasks and on every ablation switch. Change one, change the other.
+
+Rows follow the env's stacking: row i is env i's left hand, row N + i its right hand.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from bidexhd.sim.observations import SENSOR_BLOCKS
+
+JOINTS = 22
+SENSORS = sum(size for _, size in SENSOR_BLOCKS)
+_OFFSETS = {name: sum(size for _, size in SENSOR_BLOCKS[:i]) for i, (name, _) in enumerate(SENSOR_BLOCKS)}
+# offsets inside a side's sensor block (the tips follow each other)
+PALM, TIPS, OBJ_POS, OBJ_QUAT = _OFFSETS["palm_pos"], _OFFSETS["tip0_pos"], _OFFSETS["obj_pos"], _OFFSETS["obj_quat"]
+# columns of a quantities row: scaled joints | joint velocities | the sensor blocks | the (grasp) centre
+QUANTITY_SIZE = 2 * JOINTS + SENSORS + 3
+SENSOR_START, CENTRE_START = 2 * JOINTS, 2 * JOINTS + SENSORS
+TERMS = ("r_appro", "r_lift", "r_bonus", "r_align", "r_track", "r_total")
+
+
+class StepParams(NamedTuple):
+    """Scalars of the reward, stage machine and termination (`params_from_config` builds them)."""
+
+    w_r: float
+    w_t: float
+    w_1: float
+    w_2: float
+    w_3: float
+    w_4: float
+    w_q: float
+    lambda_w: float
+    lambda_ft: float
+    eps_succ: float
+    min_lift_distance: float
+    gate_and: bool
+    quat_cosine: bool
+    use_stage1: bool
+    use_bonus: bool
+    align_in_stage2: bool
+    u: int
+    free_steps: int  # -1: stage 1 ends on the ε_succ hold, not after a fixed number of steps
+    velocity_scale: float
+    table_height: float
+    fall_depth: float
+    max_object_distance: float
+    workspace_x: float
+    workspace_y: float
+    include_targets: bool
+
+
+class Layout(NamedTuple):
+    """Where each row's inputs are: columns of the physics state and sensors, joint ranges (both sides' 44)."""
+
+    qpos_cols: np.ndarray  # (44,) int64, left hand's 22 then the right's
+    qvel_cols: np.ndarray  # (44,) int64
+    sensor_cols: np.ndarray  # (64,) int64, left's 32 then the right's
+    low: np.ndarray  # (44,) float32
+    span: np.ndarray  # (44,) float32
+
+
+class TaskArrays(NamedTuple):
+    centre_local: np.ndarray  # (2N, 3) grasp or geometric centre in the object frame
+    reference_pos: np.ndarray  # (2N, 3)
+    reference_quat: np.ndarray  # (2N, 4)
+    track_pos: np.ndarray  # (2N, L, 3)
+    track_length: np.ndarray  # (N,) int64
+    frequency: np.ndarray  # (N,) int64
+    identifier: np.ndarray  # (2N,) int64
+    initial_pos: np.ndarray  # (2N, 3) the object's position at reset
+
+
+class StageArrays(NamedTuple):
+    """Views of StageTracker's tensors."""
+
+    consecutive: np.ndarray
+    step: np.ndarray
+    reach_step: np.ndarray
+    stage2: np.ndarray
+
+
+class MetricArrays(NamedTuple):
+    """Views of EpisodeMetrics' tensors."""
+
+    eps: np.ndarray  # (K,) float32
+    run: np.ndarray  # (K, N) int64
+    r1: np.ndarray  # (K, N) bool
+    hits: np.ndarray  # (K, N) int64
+    pending: np.ndarray  # (K, N) bool
+    index: np.ndarray  # (N,) int64
+    length: np.ndarray  # (N,) int64
+
+
+class Outputs(NamedTuple):
+    """Fresh arrays per step: callers (skrl's memory, the train loop) keep the previous step's tensors."""
+
+    quantities: np.ndarray  # (2N, QUANTITY_SIZE) float32
+    observations: np.ndarray  # (2N, observation size) float32
+    terms: np.ndarray  # (2N, len(TERMS)) float32
+    ended: np.ndarray  # (N,) bool: the tracked segment is finished or an object is lost
+
+
+@numba.njit(cache=True, inline="always")
+def _distance(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> float:
+    return math.sqrt((a0 - b0) ** 2 + (a1 - b1) ** 2 + (a2 - b2) ** 2)
+
+
+@numba.njit(cache=True)
+def _read_row(state, sensors, env, side, lay, task, row, out_q, scale):
+    """Scaled joints, velocities, sensors and the posed centre of one row into out_q[row]."""
+    for j in range(JOINTS):
+        c = side * JOINTS + j
+        out_q[row, j] = 2.0 * (state[env, lay.qpos_cols[c]] - lay.low[c]) / lay.span[c] - 1.0
+        out_q[row, JOINTS + j] = state[env, lay.qvel_cols[c]] * scale
+    for k in range(SENSORS):
+        out_q[row, SENSOR_START + k] = sensors[env, lay.sensor_cols[side * SENSORS + k]]
+    o, q = SENSOR_START + OBJ_POS, SENSOR_START + OBJ_QUAT
+    w, x, y, z = out_q[row, q], out_q[row, q + 1], out_q[row, q + 2], out_q[row, q + 3]
+    v0, v1, v2 = task.centre_local[row, 0], task.centre_local[row, 1], task.centre_local[row, 2]
+    t0, t1, t2 = 2.0 * (y * v2 - z * v1), 2.0 * (z * v0 - x * v2), 2.0 * (x * v1 - y * v0)  # q·v·q* as v + w t + xyz × t
+    out_q[row, CENTRE_START] = out_q[row, o] + v0 + w * t0 + (y * t2 - z * t1)
+    out_q[row, CENTRE_START + 1] = out_q[row, o + 1] + v1 + w * t1 + (z * t0 - x * t2)
+    out_q[row, CENTRE_START + 2] = out_q[row, o + 2] + v2 + w * t2 + (x * t1 - y * t0)
+
+
+@numba.njit(cache=True)
+def _quat_angle(qa, qb) -> float:
+    """Geodesic angle between two w-x-y-z quaternions (reward.quat_angle)."""
+    w = qa[0] * qb[0] + qa[1] * qb[1] + qa[2] * qb[2] + qa[3] * qb[3]
+    c0 = qa[2] * qb[3] - qa[3] * qb[2]
+    c1 = qa[3] * qb[1] - qa[1] * qb[3]
+    c2 = qa[1] * qb[2] - qa[2] * qb[1]
+    v0 = qa[0] * qb[1] - qb[0] * qa[1] - c0
+    v1 = qa[0] * qb[2] - qb[0] * qa[2] - c1
+    v2 = qa[0] * qb[3] - qb[0] * qa[3] - c2
+    return 2.0 * math.atan2(math.sqrt(v0 * v0 + v1 * v1 + v2 * v2), abs(w))
+
+
+@numba.njit(cache=True)
+def _reward_row(p, q, row, task, stage2, index, terms):
+    """The reward terms of one row (reward.side_reward); returns d_track."""
+    s = SENSOR_START
+    cx, cy, cz = q[row, CENTRE_START], q[row, CENTRE_START + 1], q[row, CENTRE_START + 2]
+    d_wrist = _distance(q[row, s + PALM], q[row, s + PALM + 1], q[row, s + PALM + 2], cx, cy, cz)
+    d_tips = 0.0
+    for t in range(4):
+        b = s + TIPS + 3 * t
+        d_tips += _distance(q[row, b], q[row, b + 1], q[row, b + 2], cx, cy, cz)
+    near_wrist, near_tips = d_wrist <= p.lambda_w, d_tips <= p.lambda_ft
+    gate = (near_wrist and near_tips) if p.gate_and else (near_wrist or near_tips)
+    ox, oy, oz = q[row, s + OBJ_POS], q[row, s + OBJ_POS + 1], q[row, s + OBJ_POS + 2]
+    ref = task.reference_pos[row]
+    d_ref = _distance(ox, oy, oz, ref[0], ref[1], ref[2])
+    init = task.initial_pos[row]
+    d_init = _distance(init[0], init[1], init[2], ref[0], ref[1], ref[2])
+    angle = _quat_angle(q[row, s + OBJ_QUAT : s + OBJ_QUAT + 4], task.reference_quat[row])
+    d_quat = 1.0 - math.cos(angle) if p.quat_cosine else angle
+    target = task.track_pos[row, index]
+    d_track = _distance(ox, oy, oz, target[0], target[1], target[2])
+    paid = (p.align_in_stage2 or not stage2) and p.use_stage1
+    r_appro = (-d_wrist - p.w_r * d_tips) if paid else 0.0
+    r_pos = max(1.0 - d_ref / max(d_init, p.min_lift_distance), 0.0)
+    r_lift = (r_pos - p.w_q * d_quat) if (gate and paid) else 0.0
+    r_bonus = 1.0 / (1.0 + d_ref) if (d_ref <= p.eps_succ and paid and p.use_bonus) else 0.0
+    r_align = p.w_1 * r_appro + p.w_2 * r_lift + p.w_3 * r_bonus
+    r_track = math.exp(-p.w_t * d_track) if stage2 else 0.0
+    terms[row, 0], terms[row, 1], terms[row, 2] = r_appro, r_lift, r_bonus
+    terms[row, 3], terms[row, 4], terms[row, 5] = r_align, r_track, r_align + p.w_4 * r_track
+    return d_track
+
+
+@numba.njit(cache=True)
+def _lost(p, q, row) -> bool:
+    """The object fell below the table or left the reach of the hands (BimanualEnv._fell)."""
+    x, y, z = q[row, SENSOR_START + OBJ_POS], q[row, SENSOR_START + OBJ_POS + 1], q[row, SENSOR_START + OBJ_POS + 2]
+    away = math.sqrt((x - p.workspace_x) ** 2 + (y - p.workspace_y) ** 2) > p.max_object_distance
+    return z < p.table_height - p.fall_depth or away or z > p.table_height + p.max_object_distance
+
+
+@numba.njit(cache=True)
+def _raw_index(st, task, env) -> int:
+    offset = max(st.step[env] - st.reach_step[env], 0)
+    return (offset + task.frequency[env] - 1) // task.frequency[env]
+
+
+@numba.njit(cache=True)
+def _observe_row(p, q, row, task, stage2, index, prev_action, obs):
+    """One row of observations.side_observation: the quantities, one-hot id, previous action, targets."""
+    for k in range(CENTRE_START):
+        obs[row, k] = q[row, k]
+    start = CENTRE_START
+    max_objects = obs.shape[1] - CENTRE_START - JOINTS - (19 if p.include_targets else 0)
+    for k in range(max_objects):
+        obs[row, start + k] = 0.0
+    obs[row, start + task.identifier[row]] = 1.0
+    start += max_objects
+    for k in range(JOINTS):
+        obs[row, start + k] = prev_action[row, k]
+    start += JOINTS
+    if not p.include_targets:
+        return
+    for k in range(3):
+        centre = q[row, CENTRE_START + k]
+        obs[row, start + k] = centre - q[row, SENSOR_START + PALM + k]
+        for t in range(4):
+            obs[row, start + 3 + 3 * t + k] = centre - q[row, SENSOR_START + TIPS + 3 * t + k]
+        reference = task.track_pos[row, index, k] if stage2 else task.reference_pos[row, k]
+        obs[row, start + 15 + k] = reference - q[row, SENSOR_START + OBJ_POS + k]
+    obs[row, start + 18] = 1.0 if stage2 else 0.0
+
+
+@numba.njit(cache=True)
+def post_step(advance, state, sensors, p, lay, task, st, me, prev_action, out):
+    """After the physics: read every row, and with `advance` move the stage machine and the metrics one step and
+    score the reward; then write the observations. Without `advance` (after resets) only the read and the
+    observations happen, from the current stage state."""
+    n = task.track_length.shape[0]
+    d_ref = np.empty(2)
+    d_track = np.empty(2)
+    for env in range(n):
+        for side in range(2):
+            row = side * n + env
+            _read_row(state, sensors, env, side, lay, task, row, out.quantities, p.velocity_scale)
+            ref = task.reference_pos[row]
+            o = SENSOR_START + OBJ_POS
+            d_ref[side] = _distance(out.quantities[row, o], out.quantities[row, o + 1], out.quantities[row, o + 2],
+                                    ref[0], ref[1], ref[2])
+        if advance:  # StageTracker.update
+            st.step[env] += 1
+            both = d_ref[0] <= p.eps_succ and d_ref[1] <= p.eps_succ
+            st.consecutive[env] = st.consecutive[env] + 1 if both else 0
+            reached = st.consecutive[env] >= p.u if p.free_steps < 0 else st.step[env] >= p.free_steps
+            if reached and not st.stage2[env]:
+                st.reach_step[env] = st.step[env]
+                st.stage2[env] = True
+        stage2 = st.stage2[env]
+        raw = _raw_index(st, task, env)
+        last = task.track_length[env] - 1
+        index = max(min(raw, last), 0) if stage2 else 0
+        lost = False
+        for side in range(2):
+            row = side * n + env
+            if advance:
+                d_track[side] = _reward_row(p, out.quantities, row, task, stage2, index, out.terms)
+                lost = lost or _lost(p, out.quantities, row)
+            _observe_row(p, out.quantities, row, task, stage2, index, prev_action, out.observations)
+        if advance:
+            out.ended[env] = (stage2 and raw >= last) or lost
+            _advance_metrics(me, env, d_ref, d_track, stage2, index, task.track_length[env], p.u)
+
+
+@numba.njit(cache=True)
+def _advance_metrics(me, env, d_ref, d_track, stage2, index, length, u):
+    """EpisodeMetrics.update for one env and every threshold."""
+    moved_on = stage2 and me.index[env] >= 0 and index != me.index[env]
+    for k in range(me.eps.shape[0]):
+        eps = me.eps[k]
+        me.run[k, env] = me.run[k, env] + 1 if (d_ref[0] <= eps and d_ref[1] <= eps) else 0
+        if me.run[k, env] >= u:
+            me.r1[k, env] = True
+        if me.pending[k, env] and moved_on:
+            me.hits[k, env] += 1
+        if stage2:
+            me.pending[k, env] = d_track[0] <= eps and d_track[1] <= eps
+    if stage2:
+        me.index[env] = index
+    me.length[env] = length
+
+
+def params_from_config(config, table_height: float, workspace_centre: tuple[float, float]) -> StepParams:
+    """StepParams of an EnvConfig (its RewardConfig, u, free steps, termination and observation options)."""
+    r = config.reward
+    return StepParams(
+        w_r=float(r.w_r), w_t=float(r.w_t), w_1=float(r.w_1), w_2=float(r.w_2), w_3=float(r.w_3),
+        w_4=float(r.w_4), w_q=float(r.w_q), lambda_w=float(r.lambda_w), lambda_ft=float(r.lambda_ft),
+        eps_succ=float(r.eps_succ), min_lift_distance=float(r.min_lift_distance), gate_and=r.gate == "and",
+        quat_cosine=r.quat_distance == "cosine", use_stage1=bool(r.use_stage1), use_bonus=bool(r.use_bonus),
+        align_in_stage2=bool(r.align_in_stage2), u=int(config.u),
+        free_steps=-1 if r.use_stage1 else int(r.free_steps), velocity_scale=float(config.velocity_scale),
+        table_height=float(table_height), fall_depth=float(config.fall_depth),
+        max_object_distance=float(config.max_object_distance), workspace_x=float(workspace_centre[0]),
+        workspace_y=float(workspace_centre[1]), include_targets=bool(config.include_targets))
