@@ -1,5 +1,6 @@
 """What `BimanualEnv.step` costs besides the physics: the physics is stubbed out (the state stays put), and the
-env's own stages are timed per call, with the torch post-step and with the fused (numba) one. Optionally compares the eager reward with `torch.compile`.
+env's own stages are timed per call, with the torch post-step and with the fused (numba) one. Optionally
+compares the eager reward with `torch.compile`.
 
 Usage: .venv/bin/python benchmarks/env_overhead.py --taskset /tmp/tasks.npz [--num-envs 16 64] [--compile-reward]
 Medians over `--repeats` × 50 steps, one torch thread, random actions.

@@ -78,7 +78,8 @@ def config_from_args(args: argparse.Namespace):
         iterations=args.iterations if args.iterations is not None else defaults.iterations,
         checkpoint_interval=(args.checkpoint_interval if args.checkpoint_interval is not None
                              else defaults.checkpoint_interval),
-        cpu_budget_minutes=args.cpu_budget_minutes, hidden_sizes=net, ablation=args.ablation, seed=args.seed, device=args.device,
+        cpu_budget_minutes=args.cpu_budget_minutes, hidden_sizes=net, ablation=args.ablation, seed=args.seed,
+        device=args.device,
         torch_threads=args.torch_threads or None,
         env_overrides={**dict(parse_override(text) for text in args.env),
                        **({"backend": args.backend} if args.backend else {})})

@@ -132,7 +132,8 @@ def _read_row(state, sensors, env, side, lay, task, row, out_q, scale):
     o, q = SENSOR_START + OBJ_POS, SENSOR_START + OBJ_QUAT
     w, x, y, z = out_q[row, q], out_q[row, q + 1], out_q[row, q + 2], out_q[row, q + 3]
     v0, v1, v2 = task.centre_local[row, 0], task.centre_local[row, 1], task.centre_local[row, 2]
-    t0, t1, t2 = 2.0 * (y * v2 - z * v1), 2.0 * (z * v0 - x * v2), 2.0 * (x * v1 - y * v0)  # q·v·q* as v + w t + xyz × t
+    # q·v·q* as v + w t + xyz × t with t = 2 xyz × v (torch_rotations.quat_rotate)
+    t0, t1, t2 = 2.0 * (y * v2 - z * v1), 2.0 * (z * v0 - x * v2), 2.0 * (x * v1 - y * v0)
     out_q[row, CENTRE_START] = out_q[row, o] + v0 + w * t0 + (y * t2 - z * t1)
     out_q[row, CENTRE_START + 1] = out_q[row, o + 1] + v1 + w * t1 + (z * t0 - x * t2)
     out_q[row, CENTRE_START + 2] = out_q[row, o + 2] + v2 + w * t2 + (x * t1 - y * t0)
