@@ -82,7 +82,8 @@ class BimanualEnv:
         self.action_size = ACTION_SIZE
         self._quantities: dict[str, Tensor] | None = None
         # CPU: the post-physics work in one compiled pass (fused_step); the torch code below is its definition
-        self._fused = FusedPostStep(self) if self.backend == "cpu" and self.config.fused_cpu_step else None
+        fused = self.backend == "cpu" and self.device.type == "cpu" and self.config.fused_cpu_step
+        self._fused = FusedPostStep(self) if fused else None
 
     def _build_indices(self) -> None:
         """Gather indices that read both sides' joints and sensors in one indexing operation each."""
