@@ -98,7 +98,8 @@ class BimanualEnv:
         ranges = torch.as_tensor(np.concatenate([s.ctrl_range for s in sides]), dtype=torch.float32)
         self._low, self._high = ranges[:, 0], ranges[:, 1]
         side_smoothing = [self.config.wrist_smoothing] * WRIST_DOF + [self.config.hand_smoothing] * HAND_DOF
-        self._smoothing = torch.tensor(side_smoothing * 2, dtype=torch.float32)
+        self._smoothing_np = np.array(side_smoothing * 2, dtype=np.float32)
+        self._low_np, self._span_np = self._low.numpy(), (self._high - self._low).numpy()
         self._low_rows = self._stack(self._low.expand(self.num_envs, -1).to(self.device))
         self._span_rows = self._stack((self._high - self._low).expand(self.num_envs, -1).to(self.device))
         self._object_qpos = [s.object_qpos_adr for s in sides]
@@ -114,11 +115,13 @@ class BimanualEnv:
 
     def controls(self, actions: dict[str, Tensor]) -> tuple[Tensor, Tensor, np.ndarray]:
         """(clipped actions (N, 44), joint targets (N, 44), MuJoCo ctrl (N, nu)); no side effects."""
-        action = torch.cat([actions[s].detach().to("cpu", torch.float32) for s in SIDES], dim=1).clamp(-1.0, 1.0)
+        # numpy, not torch: a handful of operations on (N, 44) arrays, where torch's per-call cost dominates
+        action = np.clip(np.concatenate([actions[s].detach().to("cpu", torch.float32).numpy() for s in SIDES],
+                                        axis=1), -1.0, 1.0)
         targets = self._joint_targets(action)
         ctrl = np.zeros((self.num_envs, self.scene.model.nu))
-        ctrl[:, self._actuators] = targets.numpy()
-        return action, targets, ctrl
+        ctrl[:, self._actuators] = targets
+        return torch.from_numpy(action), torch.from_numpy(targets), ctrl
 
     def step(self, actions: dict[str, Tensor]):
         action, self.targets, ctrl = self.controls(actions)
@@ -166,12 +169,12 @@ class BimanualEnv:
     def _split(self, stacked: Tensor) -> dict[str, Tensor]:
         return dict(zip(SIDES, stacked.chunk(2, dim=0), strict=True))
 
-    def _joint_targets(self, action: Tensor) -> Tensor:
+    def _joint_targets(self, action: np.ndarray) -> np.ndarray:
+        low, span, previous = self._low_np, self._span_np, self.targets.numpy()
         if self.config.action_mode == "absolute":
-            commanded = self._low + 0.5 * (action + 1.0) * (self._high - self._low)
-            return self.targets + self._smoothing * (commanded - self.targets)
-        step = action * self.config.delta_scale * (self._high - self._low)
-        return torch.minimum(torch.maximum(self.targets + step, self._low), self._high)
+            commanded = low + 0.5 * (action + 1.0) * span
+            return previous + self._smoothing_np * (commanded - previous)
+        return np.clip(previous + action * (self.config.delta_scale * span), low, low + span)
 
     def _reset_envs(self, env_ids: np.ndarray) -> None:
         qpos = self._initial_qpos[env_ids].copy()
