@@ -20,8 +20,8 @@ from bidexhd.sim.env_config import EnvConfig
 from bidexhd.sim.reward import RewardConfig, side_reward
 from bidexhd.tasks.taskset import TaskSet
 
-STAGES = {False: ("controls", "_read", "_rewards", "_fell", "_observations"),
-          True: ("controls", "_post_step", "_observations")}
+STAGES = {False: ("_controls", "_read", "_rewards", "_fell", "_observations"),
+          True: ("_controls", "_post_step", "_observations")}
 
 
 def stage_costs(taskset: TaskSet, num_envs: int, repeats: int, fused: bool) -> dict[str, float]:

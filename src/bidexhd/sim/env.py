@@ -21,6 +21,7 @@ from torch import Tensor
 
 from bidexhd.sim.env_config import EnvConfig
 from bidexhd.sim.fused_post_step import FusedPostStep
+from bidexhd.sim.fused_step import joint_controls
 from bidexhd.sim.leap_constants import HAND_DOF, WRIST_DOF
 from bidexhd.sim.metrics import EpisodeMetrics
 from bidexhd.sim.observations import SENSOR_BLOCKS, observation_layout, side_observation
@@ -115,34 +116,33 @@ class BimanualEnv:
 
     def controls(self, actions: dict[str, Tensor]) -> tuple[Tensor, Tensor, np.ndarray]:
         """(clipped actions (N, 44), joint targets (N, 44), MuJoCo ctrl (N, nu)); no side effects."""
-        # numpy, not torch: a handful of operations on (N, 44) arrays, where torch's per-call cost dominates
-        action = np.clip(np.concatenate([actions[s].detach().to("cpu", torch.float32).numpy() for s in SIDES],
-                                        axis=1), -1.0, 1.0)
-        targets = self._joint_targets(action)
-        ctrl = np.zeros((self.num_envs, self.scene.model.nu))
-        ctrl[:, self._actuators] = targets
-        return torch.from_numpy(action), torch.from_numpy(targets), ctrl
+        return self._controls(actions)[:3]
+
+    def _controls(self, actions: dict[str, Tensor]) -> tuple[Tensor, Tensor, np.ndarray, Tensor]:
+        """`controls` and the actions stacked by side (2N, 22) for the next observations' previous action."""
+        n = self.num_envs
+        left, right = (actions[s].detach().to("cpu", torch.float32).numpy() for s in SIDES)
+        action, targets = np.empty((n, 2 * ACTION_SIZE), np.float32), np.empty((n, 2 * ACTION_SIZE), np.float32)
+        stacked, ctrl = np.empty((2 * n, ACTION_SIZE), np.float32), np.zeros((n, self.scene.model.nu))
+        joint_controls(left, right, self.targets.numpy(), self._low_np, self._span_np, self._smoothing_np,
+                       self.config.action_mode == "absolute", np.float32(self.config.delta_scale), self._actuators,
+                       action, targets, ctrl, stacked)
+        return torch.from_numpy(action), torch.from_numpy(targets), ctrl, torch.from_numpy(stacked).to(self.device)
 
     def step(self, actions: dict[str, Tensor]):
-        action, self.targets, ctrl = self.controls(actions)
-        self.prev_action = self._stack(action.to(self.device))
-        blown = torch.as_tensor(self.physics.step(ctrl), device=self.device)
-        self.episode_step += 1
-        terms, ended = self._post_step()
-        terminated = ended | blown
-        truncated = (self.episode_step >= self.config.episode_length) & ~terminated
-        done = terminated | truncated
-        info = {"reward_terms": {k: self._split(v) for k, v in terms.items() if k.startswith("r_")},
-                "blowups": int(blown.sum())}
+        _, self.targets, ctrl, self.prev_action = self._controls(actions)
+        blown = self.physics.step(ctrl)  # numpy (cpu) or a device tensor (warp)
+        terms, terminated, truncated, any_done = self._post_step(blown)
+        info = {"reward_terms": terms, "blowups": int(blown.sum())}
         self.blowups += info["blowups"]
-        if done.any():
-            ids = torch.nonzero(done).flatten()
+        if any_done:
+            ids = torch.nonzero((terminated | truncated)[:, 0]).flatten()
             info["episode"] = {k: v.cpu() for k, v in self.metrics.finish(ids).items()}
             info["episode"]["task_index"] = self.task_data.task_index[ids].cpu()
             self._reset_envs(ids.cpu().numpy())
-        rewards = self._split(terms["r_total"][:, None])
-        return (self._observations(), rewards, {s: terminated[:, None] for s in SIDES},
-                {s: truncated[:, None] for s in SIDES}, info)
+        rewards = {s: terms["r_total"][s][:, None] for s in SIDES}
+        return (self._observations(), rewards, dict.fromkeys(SIDES, terminated), dict.fromkeys(SIDES, truncated),
+                info)
 
     def state(self) -> Tensor:
         """Both sides' observations side by side (the centralised critic's input for MAPPO)."""
@@ -168,13 +168,6 @@ class BimanualEnv:
 
     def _split(self, stacked: Tensor) -> dict[str, Tensor]:
         return dict(zip(SIDES, stacked.chunk(2, dim=0), strict=True))
-
-    def _joint_targets(self, action: np.ndarray) -> np.ndarray:
-        low, span, previous = self._low_np, self._span_np, self.targets.numpy()
-        if self.config.action_mode == "absolute":
-            commanded = low + 0.5 * (action + 1.0) * span
-            return previous + self._smoothing_np * (commanded - previous)
-        return np.clip(previous + action * (self.config.delta_scale * span), low, low + span)
 
     def _reset_envs(self, env_ids: np.ndarray) -> None:
         qpos = self._initial_qpos[env_ids].copy()
@@ -224,12 +217,18 @@ class BimanualEnv:
         self._quantities = out
         return out
 
-    def _post_step(self) -> tuple[dict[str, Tensor], Tensor]:
-        """After the physics: advance stages and metrics, score the reward; (terms (2N,), ended (N,) bool)."""
+    def _post_step(self, blown: np.ndarray | Tensor) -> tuple[dict[str, dict[str, Tensor]], Tensor, Tensor, bool]:
+        """After the physics: advance the episode clock, stages and metrics, score the reward; (reward terms by
+        side, terminated (N, 1), truncated (N, 1), whether any episode ends)."""
         if self._fused is not None:
-            return self._fused.run(advance=True)
+            return self._fused.run(advance=True, blown=blown)
+        self.episode_step += 1
         terms = self._rewards(self._read())
-        return terms, self.stages.finished(self.task_data.track_length) | self._fell()
+        terminated = (self.stages.finished(self.task_data.track_length) | self._fell()
+                      | torch.as_tensor(blown, device=self.device))
+        truncated = (self.episode_step >= self.config.episode_length) & ~terminated
+        by_side = {k: self._split(v) for k, v in terms.items() if k.startswith("r_")}
+        return by_side, terminated[:, None], truncated[:, None], bool((terminated | truncated).any())
 
     def _stage2_rows(self) -> Tensor:
         return _both_sides(self.stages.stage2)

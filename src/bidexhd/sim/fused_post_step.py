@@ -1,8 +1,9 @@
 """`FusedPostStep`: the torch face of `fused_step.post_step` for a CPU `BimanualEnv`.
 
 It gathers the kernel's constant inputs once, views the env's stage and metric tensors as numpy arrays (the
-kernel updates them in place, so they must keep their storage: StageTracker.reset and EpisodeMetrics.finish
-assign in place), and hands the step's results back as torch tensors that share the kernel's fresh arrays.
+kernel updates them in place, so they must keep their storage: StageTracker.reset, EpisodeMetrics.finish and
+the env's episode clock assign in place), and hands the step's results back as torch tensors that share the
+kernel's fresh arrays.
 """
 
 from __future__ import annotations
@@ -36,21 +37,27 @@ class FusedPostStep:
         self.metrics = kernel.MetricArrays(me._eps.numpy().ravel(), me.run.numpy(), me.r1.numpy(), me.hits.numpy(),
                                            me.pending.numpy(), me.index.numpy(), me.length.numpy())
         self._shapes = (2 * n, env.observation_size, n)
+        self._episode_step, self._no_blow_up = env.episode_step.numpy(), np.zeros(n, np.bool_)
         self.observations: Tensor | None = None
         self._quantities: np.ndarray | None = None
 
-    def run(self, advance: bool) -> tuple[dict[str, Tensor], Tensor]:
-        """Run the kernel on the physics' current state: (reward terms {name: (2N,)}, ended (N,) bool); with
-        `advance` False only the observations are refreshed (the terms are then not meaningful)."""
+    def run(self, advance: bool, blown: np.ndarray | None = None) -> tuple[dict, Tensor, Tensor, bool]:
+        """Run the kernel on the physics' current state: reward terms {name: {side: (N,)}}, terminated and
+        truncated (N, 1) bool, whether any episode ends; with `advance` False only the observations are
+        refreshed (the rest is then not meaningful)."""
         rows, size, n = self._shapes
         out = kernel.Outputs(np.empty((rows, kernel.QUANTITY_SIZE), np.float32), np.empty((rows, size), np.float32),
-                             np.zeros((rows, len(kernel.TERMS)), np.float32), np.zeros(n, np.bool_))
-        physics = self.env.physics
-        kernel.post_step(advance, physics.state, physics.sensordata, self.params, self.layout, self.task,
-                         self.stages, self.metrics, self.env.prev_action.numpy(), out)
+                             np.zeros((len(kernel.TERMS), rows), np.float32), np.zeros((n, 1), np.bool_),
+                             np.zeros((n, 1), np.bool_))
+        env = self.env
+        done = kernel.post_step(advance, env.physics.state, env.physics.sensordata, self.params, self.layout,
+                                self.task, self.stages, self.metrics, env.prev_action.numpy(), out,
+                                self._no_blow_up if blown is None else blown, self._episode_step,
+                                env.config.episode_length)
         self.observations, self._quantities = torch.from_numpy(out.observations), out.quantities
         terms = torch.from_numpy(out.terms)
-        return {name: terms[:, j] for j, name in enumerate(kernel.TERMS)}, torch.from_numpy(out.ended)
+        by_side = {name: {"left": terms[j, :n], "right": terms[j, n:]} for j, name in enumerate(kernel.TERMS)}
+        return by_side, torch.from_numpy(out.terminated), torch.from_numpy(out.truncated), done > 0
 
     def quantities(self) -> dict[str, Tensor]:
         """The last run's quantities in BimanualEnv._read's keys and shapes (views, no copies)."""

@@ -111,8 +111,29 @@ class Outputs(NamedTuple):
 
     quantities: np.ndarray  # (2N, QUANTITY_SIZE) float32
     observations: np.ndarray  # (2N, observation size) float32
-    terms: np.ndarray  # (2N, len(TERMS)) float32
-    ended: np.ndarray  # (N,) bool: the tracked segment is finished or an object is lost
+    terms: np.ndarray  # (len(TERMS), 2N) float32
+    terminated: np.ndarray  # (N, 1) bool: the tracked segment is finished, an object is lost or the physics blew up
+    truncated: np.ndarray  # (N, 1) bool: the episode ran out of time
+
+
+@numba.njit(cache=True)
+def joint_controls(left, right, previous, low, span, smoothing, absolute, delta_scale, actuators, action, targets,
+                   ctrl, stacked):
+    """Both hands' actions (N, 22) each → clipped actions and joint targets (N, 44), MuJoCo ctrl (N, nu) and the
+    actions stacked by side (2N, 22). Absolute: the target moves `smoothing` of the way from `previous` to the
+    commanded joint value; delta: it moves by action × delta_scale × range, inside the range. Float32
+    arithmetic throughout, whichever backend steps the physics next."""
+    n, one, half = left.shape[0], np.float32(1.0), np.float32(0.5)
+    for i in range(n):
+        for c in range(2 * JOINTS):
+            side, j = c // JOINTS, c % JOINTS
+            a = min(max(left[i, j] if side == 0 else right[i, j], -one), one)
+            if absolute:
+                target = previous[i, c] + smoothing[c] * (low[c] + half * (a + one) * span[c] - previous[i, c])
+            else:
+                target = min(max(previous[i, c] + a * (delta_scale * span[c]), low[c]), low[c] + span[c])
+            action[i, c], targets[i, c], stacked[side * n + i, j] = a, target, a
+            ctrl[i, actuators[c]] = target
 
 
 @numba.njit(cache=True, inline="always")
@@ -180,8 +201,8 @@ def _reward_row(p, q, row, task, stage2, index, terms):
     r_bonus = 1.0 / (1.0 + d_ref) if (d_ref <= p.eps_succ and paid and p.use_bonus) else 0.0
     r_align = p.w_1 * r_appro + p.w_2 * r_lift + p.w_3 * r_bonus
     r_track = math.exp(-p.w_t * d_track) if stage2 else 0.0
-    terms[row, 0], terms[row, 1], terms[row, 2] = r_appro, r_lift, r_bonus
-    terms[row, 3], terms[row, 4], terms[row, 5] = r_align, r_track, r_align + p.w_4 * r_track
+    terms[0, row], terms[1, row], terms[2, row] = r_appro, r_lift, r_bonus
+    terms[3, row], terms[4, row], terms[5, row] = r_align, r_track, r_align + p.w_4 * r_track
     return d_track
 
 
@@ -226,11 +247,12 @@ def _observe_row(p, q, row, task, stage2, index, prev_action, obs):
 
 
 @numba.njit(cache=True)
-def post_step(advance, state, sensors, p, lay, task, st, me, prev_action, out):
-    """After the physics: read every row, and with `advance` move the stage machine and the metrics one step and
-    score the reward; then write the observations. Without `advance` (after resets) only the read and the
-    observations happen, from the current stage state."""
-    n = task.track_length.shape[0]
+def post_step(advance, state, sensors, p, lay, task, st, me, prev_action, out, blown, episode_step, episode_length):
+    """After the physics: read every row, and with `advance` move the stage machine, the metrics and the episode
+    clock one step, score the reward and decide terminations; then write the observations. Without `advance`
+    (after resets) only the read and the observations happen, from the current stage state. Returns the number
+    of envs whose episode ends now."""
+    n, done = task.track_length.shape[0], 0
     d_ref = np.empty(2)
     d_track = np.empty(2)
     for env in range(n):
@@ -261,8 +283,13 @@ def post_step(advance, state, sensors, p, lay, task, st, me, prev_action, out):
                 lost = lost or _lost(p, out.quantities, row)
             _observe_row(p, out.quantities, row, task, stage2, index, prev_action, out.observations)
         if advance:
-            out.ended[env] = (stage2 and raw >= last) or lost
+            episode_step[env] += 1
+            out.terminated[env, 0] = (stage2 and raw >= last) or lost or blown[env]
+            out.truncated[env, 0] = episode_step[env] >= episode_length and not out.terminated[env, 0]
+            if out.terminated[env, 0] or out.truncated[env, 0]:
+                done += 1
             _advance_metrics(me, env, d_ref, d_track, stage2, index, task.track_length[env], p.u)
+    return done
 
 
 @numba.njit(cache=True)
