@@ -33,13 +33,14 @@ def bench_env(taskset: TaskSet, num_envs: int, nthread: int, steps: int = 50, re
               config: EnvConfig | None = None, seed: int = 0, backend: str = "cpu",
               device: str = "cpu") -> EnvBenchResult:
     """Median control steps/s (summed over envs) of env.step and of the bare physics, alternated per repeat
-    so that both see the same machine load. Both wait for the device (the env reads its step's results)."""
+    so that both see the same machine load. Both wait for the device (the env reads its step's results). The
+    bare physics replays the controls the env applied, from the same start, so that both step the same
+    trajectories (contacts make some states several times dearer than others)."""
     env = BimanualEnv(taskset, num_envs, backend=backend, nthread=nthread, config=config, tasks=taskset.select(),
                       device=device)
     generator = torch.Generator().manual_seed(seed)
     actions = [{s: torch.rand(num_envs, 22, generator=generator) * 2 - 1 for s in env.agents} for _ in range(steps)]
-    env.reset(seed=seed)
-    controls = [env.controls(action)[2] for action in actions]  # the raw run applies the same controls
+    controls = _applied_controls(env, actions, seed)  # the raw run replays them: the same physics work
     env_rates, raw_rates = [], []
     for _ in range(repeats):
         env.reset(seed=seed)
@@ -54,3 +55,21 @@ def bench_env(taskset: TaskSet, num_envs: int, nthread: int, steps: int = 50, re
         raw_rates.append(num_envs * steps / (time.perf_counter() - start))
     env.close()
     return EnvBenchResult(num_envs, env.physics.nthread, statistics.median(env_rates), statistics.median(raw_rates))
+
+
+def _applied_controls(env: BimanualEnv, actions: list[dict[str, torch.Tensor]], seed: int) -> list:
+    """The ctrl arrays env.step hands the physics for `actions` from reset(seed) (smoothed joint targets)."""
+    applied, step = [], env.physics.step
+
+    def recording(ctrl):
+        applied.append(ctrl.copy())
+        return step(ctrl)
+
+    env.physics.step = recording
+    try:
+        env.reset(seed=seed)
+        for action in actions:
+            env.step(action)
+    finally:
+        env.physics.step = step
+    return applied

@@ -47,7 +47,7 @@ class FusedPostStep:
         refreshed (the rest is then not meaningful)."""
         rows, size, n = self._shapes
         out = kernel.Outputs(np.empty((rows, kernel.QUANTITY_SIZE), np.float32), np.empty((rows, size), np.float32),
-                             np.zeros((len(kernel.TERMS), rows), np.float32), np.zeros((n, 1), np.bool_),
+                             np.zeros((2, len(kernel.TERMS), n), np.float32), np.zeros((n, 1), np.bool_),
                              np.zeros((n, 1), np.bool_))
         env = self.env
         done = kernel.post_step(advance, env.physics.state, env.physics.sensordata, self.params, self.layout,
@@ -55,8 +55,8 @@ class FusedPostStep:
                                 self._no_blow_up if blown is None else blown, self._episode_step,
                                 env.config.episode_length)
         self.observations, self._quantities = torch.from_numpy(out.observations), out.quantities
-        terms = torch.from_numpy(out.terms)
-        by_side = {name: {"left": terms[j, :n], "right": terms[j, n:]} for j, name in enumerate(kernel.TERMS)}
+        left, right = (side.unbind(0) for side in torch.from_numpy(out.terms))  # one call makes all six views
+        by_side = {name: {"left": a, "right": b} for name, a, b in zip(kernel.TERMS, left, right, strict=True)}
         return by_side, torch.from_numpy(out.terminated), torch.from_numpy(out.truncated), done > 0
 
     def quantities(self) -> dict[str, Tensor]:

@@ -111,7 +111,7 @@ class Outputs(NamedTuple):
 
     quantities: np.ndarray  # (2N, QUANTITY_SIZE) float32
     observations: np.ndarray  # (2N, observation size) float32
-    terms: np.ndarray  # (len(TERMS), 2N) float32
+    terms: np.ndarray  # (2, len(TERMS), N) float32: side, term, env
     terminated: np.ndarray  # (N, 1) bool: the tracked segment is finished, an object is lost or the physics blew up
     truncated: np.ndarray  # (N, 1) bool: the episode ran out of time
 
@@ -201,8 +201,10 @@ def _reward_row(p, q, row, task, stage2, index, terms):
     r_bonus = 1.0 / (1.0 + d_ref) if (d_ref <= p.eps_succ and paid and p.use_bonus) else 0.0
     r_align = p.w_1 * r_appro + p.w_2 * r_lift + p.w_3 * r_bonus
     r_track = math.exp(-p.w_t * d_track) if stage2 else 0.0
-    terms[0, row], terms[1, row], terms[2, row] = r_appro, r_lift, r_bonus
-    terms[3, row], terms[4, row], terms[5, row] = r_align, r_track, r_align + p.w_4 * r_track
+    side, env = divmod(row, terms.shape[2])
+    t = terms[side]
+    t[0, env], t[1, env], t[2, env] = r_appro, r_lift, r_bonus
+    t[3, env], t[4, env], t[5, env] = r_align, r_track, r_align + p.w_4 * r_track
     return d_track
 
 
