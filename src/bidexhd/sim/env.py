@@ -153,8 +153,6 @@ class BimanualEnv:
         """The current step's joint and sensor quantities, stacked (2N, ·): what the observations are built from
         (the student's observation is computed from the same dict)."""
         if self._fused is not None:
-            if self._fused.observations is None:
-                self._fused.run(advance=False)
             return self._fused.quantities()
         return self._quantities or self._read()
 
@@ -260,9 +258,7 @@ class BimanualEnv:
 
     def _observations(self) -> dict[str, Tensor]:
         if self._fused is not None:
-            if self._fused.observations is None:
-                self._fused.run(advance=False)
-            return self._split(self._fused.observations)
+            return self._split(self._fused.current_observations())
         q = self._quantities or self._read()
         extra = {}
         if self.config.include_targets:

@@ -24,7 +24,7 @@ class FusedPostStep:
         nq = env.physics.qpos_slice.start  # state columns: time, qpos, qvel, ...
         self.layout = kernel.Layout(
             qpos_cols=env._qpos_index.numpy() + nq, qvel_cols=env._dof_index.numpy() + env.physics.qvel_slice.start,
-            sensor_cols=env._sensor_index.numpy(), low=env._low.numpy(), span=(env._high - env._low).numpy())
+            sensor_cols=env._sensor_index.numpy(), low=env._low_np, span=env._span_np)
         local = data.grasp_centre_local if env.config.reward.use_grasp_centre else data.geometric_centre_local
         self.task = kernel.TaskArrays(
             centre_local=local.numpy(), reference_pos=data.reference_pos.numpy(),
@@ -59,8 +59,16 @@ class FusedPostStep:
         by_side = {name: {"left": a, "right": b} for name, a, b in zip(kernel.TERMS, left, right, strict=True)}
         return by_side, torch.from_numpy(out.terminated), torch.from_numpy(out.truncated), done > 0
 
+    def current_observations(self) -> Tensor:
+        """The observations (2N, size) of the physics' current state: the last run's, or a fresh read after
+        restarts."""
+        if self.observations is None:
+            self.run(advance=False)
+        return self.observations
+
     def quantities(self) -> dict[str, Tensor]:
-        """The last run's quantities in BimanualEnv._read's keys and shapes (views, no copies)."""
+        """The current quantities in BimanualEnv._read's keys and shapes (views, no copies)."""
+        self.current_observations()
         q = torch.from_numpy(self._quantities)
         out = {"joint_pos_scaled": q[:, : kernel.JOINTS], "joint_vel": q[:, kernel.JOINTS : 2 * kernel.JOINTS]}
         start = kernel.SENSOR_START

@@ -21,7 +21,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from bidexhd.sim.observations import SENSOR_BLOCKS
+from bidexhd.sim.observations import SENSOR_BLOCKS, TARGET_SIZE
 
 JOINTS = 22
 SENSORS = sum(size for _, size in SENSOR_BLOCKS)
@@ -174,8 +174,9 @@ def _quat_angle(qa, qb) -> float:
 
 
 @numba.njit(cache=True)
-def _reward_row(p, q, row, task, stage2, index, terms):
-    """The reward terms of one row (reward.side_reward); returns d_track."""
+def _reward_row(p, q, row, task, d_ref, stage2, index, terms):
+    """The reward terms of one row (reward.side_reward), whose object is d_ref from its reference; returns
+    d_track."""
     s = SENSOR_START
     cx, cy, cz = q[row, CENTRE_START], q[row, CENTRE_START + 1], q[row, CENTRE_START + 2]
     d_wrist = _distance(q[row, s + PALM], q[row, s + PALM + 1], q[row, s + PALM + 2], cx, cy, cz)
@@ -187,7 +188,6 @@ def _reward_row(p, q, row, task, stage2, index, terms):
     gate = (near_wrist and near_tips) if p.gate_and else (near_wrist or near_tips)
     ox, oy, oz = q[row, s + OBJ_POS], q[row, s + OBJ_POS + 1], q[row, s + OBJ_POS + 2]
     ref = task.reference_pos[row]
-    d_ref = _distance(ox, oy, oz, ref[0], ref[1], ref[2])
     init = task.initial_pos[row]
     d_init = _distance(init[0], init[1], init[2], ref[0], ref[1], ref[2])
     angle = _quat_angle(q[row, s + OBJ_QUAT : s + OBJ_QUAT + 4], task.reference_quat[row])
@@ -228,7 +228,7 @@ def _observe_row(p, q, row, task, stage2, index, prev_action, obs):
     for k in range(CENTRE_START):
         obs[row, k] = q[row, k]
     start = CENTRE_START
-    max_objects = obs.shape[1] - CENTRE_START - JOINTS - (19 if p.include_targets else 0)
+    max_objects = obs.shape[1] - CENTRE_START - JOINTS - (TARGET_SIZE if p.include_targets else 0)
     for k in range(max_objects):
         obs[row, start + k] = 0.0
     obs[row, start + task.identifier[row]] = 1.0
@@ -281,7 +281,7 @@ def post_step(advance, state, sensors, p, lay, task, st, me, prev_action, out, b
         for side in range(2):
             row = side * n + env
             if advance:
-                d_track[side] = _reward_row(p, out.quantities, row, task, stage2, index, out.terms)
+                d_track[side] = _reward_row(p, out.quantities, row, task, d_ref[side], stage2, index, out.terms)
                 lost = lost or _lost(p, out.quantities, row)
             _observe_row(p, out.quantities, row, task, stage2, index, prev_action, out.observations)
         if advance:
