@@ -94,3 +94,28 @@ def make_taco_root(base: Path, seed: int = 0) -> TacoFixture:
                 written[f"{side}_betas"] = np.zeros(10)
         fixture.written[sequence] = written
     return fixture
+
+
+def make_taco_group(base: Path, triplet: str, sequences: dict[str, tuple[str, str]], num_frames: int = 40,
+                    seed: int = 0) -> TacoFixture:
+    """A TACO-layout dataset of one triplet folder: sequence -> (tool id, target id), every object a box and
+    every frame random, long enough for a task to be built from each sequence. MANO models under base/mano."""
+    rng = np.random.default_rng(seed)
+    fixture = TacoFixture(root=base / "taco", mano_dir=base / "mano", triplet=triplet, sequences=tuple(sequences))
+    write_random_mano_model(fixture.mano_dir / "MANO_RIGHT.pkl", "right", seed)
+    write_random_mano_model(fixture.mano_dir / "MANO_LEFT.pkl", "left", seed + 1)
+    for sequence, (tool_id, target_id) in sequences.items():
+        obj_dir = fixture.root / "Object_Poses" / triplet / sequence
+        hand_dir = fixture.root / "Hand_Poses" / triplet / sequence
+        obj_dir.mkdir(parents=True)
+        hand_dir.mkdir(parents=True)
+        for role, object_id, size, centre in (("tool", tool_id, TOOL_SIZE_CM, (0.1, 0.0, 0.15)),
+                                              ("target", target_id, TARGET_SIZE_CM, (-0.1, 0.0, 0.1))):
+            write_box_obj(fixture.root / "Object_Models" / f"{object_id}_cm.obj", size)
+            np.save(obj_dir / f"{role}_{object_id}.npy", random_poses(rng, num_frames, centre))
+        for side, x in (("left", -0.15), ("right", 0.15)):
+            trans = np.array([x, -0.1, 0.12]) + rng.normal(0, 0.01, (num_frames, 3))
+            write_hand(hand_dir, side, rng.normal(0, 0.3, (num_frames, 48)), trans, per_frame_files=False)
+            (hand_dir / f"{side}_hand_shape.pkl").write_bytes(
+                pickle.dumps({"hand_shape": torch.tensor(rng.normal(0, 1, 10), dtype=torch.float32)}))
+    return fixture

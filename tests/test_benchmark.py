@@ -31,12 +31,12 @@ def test_default_benchmark_shape(default_taskset):
     for group, counts in taskset.split_counts().items():
         n = sum(counts.values())
         assert counts["train"] == (n if n < 5 else round(0.8 * n)), group
-    for t in taskset.select(split="test_comb"):
+    for t in taskset.select(split="test_comb"):  # instances (mesh ids) of the group's Train tasks
         train = taskset.select(t.group, "train")
-        assert t.triplet[1] in {x.triplet[1] for x in train} and t.triplet[2] in {x.triplet[2] for x in train}
+        assert t.tool_mesh in {x.tool_mesh for x in train} and t.object_mesh in {x.object_mesh for x in train}
     for t in taskset.select(split="test_new"):
         train = taskset.select(t.group, "train")
-        assert t.triplet[1] not in {x.triplet[1] for x in train} or t.triplet[2] not in {x.triplet[2] for x in train}
+        assert t.tool_mesh not in {x.tool_mesh for x in train} or t.object_mesh not in {x.object_mesh for x in train}
 
 
 @pytest.mark.slow

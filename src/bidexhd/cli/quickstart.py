@@ -52,8 +52,9 @@ def build_tasks_stage(stage: Stage, show_progress: bool) -> bool:
         group = tuple(settings["group"])
         kept = tuple(replace(g, pairs=g.pairs[: settings["pairs"]]) for g in definition.groups if g.key == group)
         definition = replace(definition, groups=kept)
-        # a handful of pairs: half of them Train, so the other half can test
-        config = TaskBuildConfig(groups=[group], min_group_size_for_test=settings["pairs"], train_fraction=0.5)
+        # a handful of pairs: half of the valid ones Train, so the other half can test (splits are recomputed
+        # over the tasks that pass validation, which may drop some: any 2 valid tasks still give a test task)
+        config = TaskBuildConfig(groups=[group], min_group_size_for_test=2, train_fraction=0.5)
     demos, failures = build_demonstrations(definition, registry, show_progress)
     taskset = build_taskset(demos, definition.name, registry, config, rejected=failures, show_progress=show_progress)
     print_summary(taskset)
@@ -64,11 +65,13 @@ def build_tasks_stage(stage: Stage, show_progress: bool) -> bool:
 def validate_stage(stage: Stage, show_progress: bool) -> bool:
     """Retarget and replay every task (floating wrists); infeasible tasks are marked invalid in the task set."""
     from bidexhd.sim.replay import ReplayConfig, mark_tasks, validate_taskset, write_reports
+    from bidexhd.tasks.splits import reassign_splits
     from bidexhd.tasks.taskset import TaskSet
 
     taskset, config = TaskSet.load(stage.settings["taskset"]), ReplayConfig()
     reports = validate_taskset(taskset, config=config, show_progress=show_progress)
     mark_tasks(taskset, reports)
+    reassign_splits(taskset)  # splits are over the valid tasks only
     paths = write_reports(reports, stage.run_dir, "tasks", config)
     taskset.save(stage.settings["taskset"])
     print(f"{sum(r.valid for r in reports)} of {len(reports)} tasks pass replay validation; report: {paths[1]}")

@@ -59,8 +59,8 @@ def build(args: argparse.Namespace) -> tuple[TaskSet, float]:
 def summary_rows(taskset: TaskSet) -> list[list]:
     rows = []
     for group, counts in sorted(taskset.split_counts().items()):
-        tools = {t.triplet[1] for t in taskset.select(group)}
-        objects = {t.triplet[2] for t in taskset.select(group)}
+        tools = {t.tool_mesh for t in taskset.select(group)}  # instances, as the paper's table counts them
+        objects = {t.object_mesh for t in taskset.select(group)}
         rows.append([group, sum(counts.values()), *(counts.get(s, 0) for s in SPLITS), len(tools), len(objects)])
     return rows
 

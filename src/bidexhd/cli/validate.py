@@ -1,5 +1,8 @@
 """`bidexhd tasks validate`: retarget and replay every task, mark the invalid ones, write a report.
 
+Splits are then recomputed over the valid tasks (invalid ones are in no split), as the paper splits the
+tasks that pass its filters: see `bidexhd.tasks.splits`.
+
 Registered by `bidexhd.cli.tasks.register` through `add_parser`. Simulation modules are imported by the
 handler only, so `bidexhd --help` stays fast.
 """
@@ -12,6 +15,7 @@ from collections import Counter
 from pathlib import Path
 
 from bidexhd.cli.output import print_json, print_table
+from bidexhd.tasks.taskset import EXCLUDED, SPLITS
 
 EMBODIMENTS = ("floating", "arm")
 
@@ -21,7 +25,8 @@ def add_parser(commands: argparse._SubParsersAction, default_taskset: str) -> No
         "validate", help="replay retargeted hands against the demonstrations and mark invalid tasks",
         description="Retarget the human hands to the robot (mink IK), replay each task kinematically and mark "
                     "tasks invalid when a hand penetrates an object or cannot reach its palm targets. The task "
-                    "set is rewritten with the marks; <stem>.<embodiment>.validation.json/.md are written.")
+                    "set is rewritten with the marks and with Train / Test Comb / Test New recomputed over the "
+                    "valid tasks; <stem>.<embodiment>.validation.json/.md are written.")
     parser.add_argument("taskset", nargs="?", default=default_taskset, help="task-set file (.npz)")
     parser.add_argument("--embodiment", choices=EMBODIMENTS, default="floating", help="robot to replay")
     parser.add_argument("--report", help="folder for the report files (default: next to the task set)")
@@ -48,6 +53,7 @@ def grouped_reasons(reports) -> dict[str, int]:
 def validate_command(args: argparse.Namespace) -> int:
     from bidexhd.sim.replay import ReplayConfig, mark_tasks, validate_taskset, write_reports
     from bidexhd.sim.scene import SceneConfig
+    from bidexhd.tasks.splits import reassign_splits
     from bidexhd.tasks.taskset import TaskSet
 
     path = Path(args.taskset)
@@ -60,6 +66,8 @@ def validate_command(args: argparse.Namespace) -> int:
                                show_progress=not args.json)
     elapsed = time.perf_counter() - start
     mark_tasks(taskset, reports)
+    split_changes = reassign_splits(taskset)
+    split_counts = {s: sum(t.split == s for t in taskset.tasks) for s in (*SPLITS, EXCLUDED)}
     out = Path(args.out) if args.out else path
     taskset.save(out)
     stem = f"{out.name.removesuffix('.npz')}.{args.embodiment}"
@@ -68,6 +76,8 @@ def validate_command(args: argparse.Namespace) -> int:
     if args.json:
         print_json({"taskset": str(out), "embodiment": args.embodiment, "tasks": len(reports), "valid": valid,
                     "invalid_reasons": grouped_reasons(reports), "seconds": elapsed,
+                    "splits": split_counts,
+                    "split_changes": {k: list(v) for k, v in split_changes.items()},
                     "report": [str(f) for f in files], "reports": [vars(r) for r in reports]})
         return 0
     print_table(["task id", "valid", "max pen. (cm)", "palm err. max (cm)", "reason"],
@@ -76,5 +86,9 @@ def validate_command(args: argparse.Namespace) -> int:
     print(f"\n{valid} of {len(reports)} tasks valid ({args.embodiment}, {elapsed:.1f} s)")
     for kind, count in grouped_reasons(reports).items():
         print(f"  {count:3d} × {kind}")
+    print("splits over the valid tasks: " + " / ".join(f"{n} {s.replace('_', ' ')}" for s, n in split_counts.items())
+          + f" ({len(split_changes)} tasks changed split)")
+    for task_id, (old, new) in split_changes.items():
+        print(f"  {task_id}: {old} -> {new}")
     print(f"task set written to {out}; report: {', '.join(map(str, files))}")
     return 0

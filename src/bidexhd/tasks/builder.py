@@ -13,7 +13,7 @@ from bidexhd.tasks.grasp_centre import geometric_centre, grasp_centre
 from bidexhd.tasks.keyframes import find_key_frames
 from bidexhd.tasks.object_assets import ObjectAsset, build_object_asset
 from bidexhd.tasks.placement import placed_trajectory, task_offset
-from bidexhd.tasks.splits import assign_splits
+from bidexhd.tasks.splits import assign_all_splits
 from bidexhd.tasks.taskset import Task, TaskSet
 from bidexhd.utils.progress import progress
 
@@ -82,7 +82,6 @@ def build_taskset(demos: Iterable[Demonstration], name: str, registry: AssetRegi
             tasks.append(build_task(demo, assets, config))
         except TaskRejected as error:
             rejected.append(str(error))
-    for group in sorted({t.group for t in tasks}):
-        assign_splits([t for t in tasks if t.group == group], config)
+    assign_all_splits(tasks, config)  # tasks are in (group, sequence) order
     used = {m for t in tasks for m in (t.tool_mesh, t.object_mesh)}
     return TaskSet(name, tasks, {k: v for k, v in assets.items() if k in used}, config.to_dict(), rejected)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 
 
 @dataclass(kw_only=True)
@@ -56,3 +56,16 @@ class TaskBuildConfig:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict) -> TaskBuildConfig:
+        """The config `to_dict` gave, also after a JSON round trip (lists back to tuples); keys it does not
+        know are ignored and missing ones keep their defaults, so older task sets load too."""
+        known = {f.name for f in fields(cls)}
+        kwargs = {}
+        for key, value in values.items():
+            if key == "groups":
+                kwargs[key] = [tuple(g) for g in value]
+            elif key in known:
+                kwargs[key] = tuple(value) if isinstance(value, list) else value
+        return cls(**kwargs)

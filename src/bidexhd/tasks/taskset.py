@@ -21,6 +21,8 @@ from bidexhd.utils.cache import atomic_savez
 FORMAT = "bidexhd-taskset"
 FORMAT_VERSION = 1
 SPLITS = ("train", "test_comb", "test_new")
+EXCLUDED = "excluded"
+"""`Task.split` of a task in no split: replay validation marked it invalid (see `bidexhd.tasks.splits`)."""
 TRAJECTORY_KEYS = (
     "tool_pos", "tool_quat", "object_pos", "object_quat",
     "left_wrist_pos", "left_wrist_quat", "right_wrist_pos", "right_wrist_quat",
