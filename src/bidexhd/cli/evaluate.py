@@ -1,5 +1,5 @@
-"""`bidexhd evaluate`: deterministic evaluation of a teacher, student or BC checkpoint on Train, Test Comb and Test
-New."""
+"""`bidexhd evaluate`: deterministic evaluation of a teacher, student or BC checkpoint, or of a baseline policy
+(`--baseline hold|replay`, see algorithms/evaluate_baseline.py), on Train, Test Comb and Test New."""
 
 from __future__ import annotations
 
@@ -7,17 +7,23 @@ import argparse
 import json
 from pathlib import Path
 
-from bidexhd.cli.output import print_json, print_table
+from bidexhd.cli.output import parse_group, print_json, print_table
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     evaluate = subparsers.add_parser(
-        "evaluate", help="evaluate a teacher, student or BC checkpoint per split and per task",
+        "evaluate", help="evaluate a teacher, student or BC checkpoint, or a baseline, per split and per task",
         description="Run a policy's mean actions on its Train, Test Comb and Test New tasks (a teacher: its group's; "
                     "a student or BC policy: its category's groups; one env batch per split, every env one full "
-                    "episode) and report r1/r2 at eps 0.05, 0.075 and 0.1.")
-    evaluate.add_argument("--checkpoint", required=True,
+                    "episode) and report r1/r2 at eps 0.05, 0.075 and 0.1. --baseline instead runs a policy that "
+                    "learns nothing on --taskset's tasks (--group's, or every group's): hold (zero delta actions, "
+                    "the hands hold still) or replay (zero residual actions, the hands replay the human motion).")
+    evaluate.add_argument("--checkpoint", default=None,
                           help="checkpoint file, or a run directory (its latest checkpoint)")
+    evaluate.add_argument("--baseline", choices=("hold", "replay"), default=None,
+                          help="evaluate this baseline instead of a checkpoint (needs --taskset and --out)")
+    evaluate.add_argument("--group", type=parse_group, default=None,
+                          help="with --baseline: only this group, '(verb, tool, object)' (default: every group)")
     evaluate.add_argument("--out", default=None, help="write the result JSON here (default RUN_DIR/evaluation.json)")
     evaluate.add_argument("--episodes", type=int, default=4, help="episodes per task (envs per task)")
     evaluate.add_argument("--taskset", default=None, help="task-set file (default: the one the policy trained on)")
@@ -29,10 +35,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def evaluate_command(args: argparse.Namespace) -> int:
-    from bidexhd.algorithms.evaluate import evaluate_checkpoint
+    check_arguments(args)
+    if args.baseline:
+        from bidexhd.algorithms.evaluate_baseline import evaluate_baseline
 
-    result = evaluate_checkpoint(args.checkpoint, taskset=args.taskset, episodes=args.episodes,
-                                 nthread=args.nthread, seed=args.seed, show_progress=not args.no_progress)
+        result = evaluate_baseline(args.baseline, args.taskset, group=args.group, episodes=args.episodes,
+                                   nthread=args.nthread, seed=args.seed, show_progress=not args.no_progress)
+    else:
+        from bidexhd.algorithms.evaluate import evaluate_checkpoint
+
+        result = evaluate_checkpoint(args.checkpoint, taskset=args.taskset, episodes=args.episodes,
+                                     nthread=args.nthread, seed=args.seed, show_progress=not args.no_progress)
     out = Path(args.out) if args.out else run_directory(Path(result["checkpoint"])) / "evaluation.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
@@ -47,12 +60,26 @@ def evaluate_command(args: argparse.Namespace) -> int:
             continue
         rows += [[split, task["task_id"], *(task[k] for k in keys)] for task in entry["tasks"]]
         rows.append([split, "mean", *(entry["mean"][k] for k in keys)])
-    print(f"{describe(result)}, iteration {result['iteration']}, {result['episodes_per_task']} episodes per task")
+    at = "" if result.get("policy") == "baseline" else f", iteration {result['iteration']}"
+    print(f"{describe(result)}{at}, {result['episodes_per_task']} episodes per task")
     print_table(["split", "task", *keys], rows)
     if result["unseen"]:
         print(f"unseen ({' + '.join(result['unseen']['splits'])}) r2@0.1 = {result['unseen']['mean']['r2@0.1']:.3f}")
     print(f"wrote {out}")
     return 0
+
+
+def check_arguments(args: argparse.Namespace) -> None:
+    """One-line errors (ValueError) for flag combinations argparse cannot express."""
+    if (args.checkpoint is None) == (args.baseline is None):
+        raise ValueError("give exactly one of --checkpoint and --baseline" if args.checkpoint is None else
+                         "--checkpoint and --baseline are mutually exclusive")
+    if args.baseline and not args.taskset:
+        raise ValueError(f"--baseline {args.baseline} needs --taskset (the task set to run it on)")
+    if args.baseline and not args.out:
+        raise ValueError(f"--baseline {args.baseline} needs --out (a baseline has no run directory)")
+    if args.group is not None and not args.baseline:
+        raise ValueError("--group only applies with --baseline (a checkpoint is evaluated on its own groups)")
 
 
 def run_directory(checkpoint: Path) -> Path:
@@ -62,6 +89,9 @@ def run_directory(checkpoint: Path) -> Path:
 
 def describe(result: dict) -> str:
     policy = result.get("policy", "teacher")
+    if policy == "baseline":
+        scope = f"{tuple(result['group'])}" if "group" in result else f"{len(result['groups'])} group(s)"
+        return f"{result['algo']} baseline ({result['action_mode']} mode, zero actions) on {scope}"
     if policy == "teacher":
         return f"{result['algo']} teacher of {tuple(result['group'])}"
     source = f" of {result['teacher_algo']} teachers" if policy == "student" else ""

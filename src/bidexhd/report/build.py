@@ -86,6 +86,8 @@ def _variant(run: Run) -> str:
         return "--"
     if e.policy == "teacher":
         return f"{e.algo} / {e.ablation}"
+    if e.policy == "baseline":
+        return f"{e.algo} (zero actions)"
     return f"{e.algo}, K = {e.k_future}, teachers: {e.teacher_algo}" if e.policy == "student" else e.algo
 
 
@@ -93,7 +95,9 @@ def _scope(run: Run) -> str:
     e = run.evaluation
     if e is None:
         return "--"
-    return f"({', '.join(e.groups[0])})" if e.policy == "teacher" else f"{e.category}: {len(e.groups)} group(s)"
+    if e.policy == "teacher" or (e.policy == "baseline" and len(e.groups) == 1):
+        return f"({', '.join(e.groups[0])})"
+    return f"{len(e.groups)} group(s)" if e.policy == "baseline" else f"{e.category}: {len(e.groups)} group(s)"
 
 
 def _number(value: int | None) -> str:
@@ -101,8 +105,11 @@ def _number(value: int | None) -> str:
 
 
 def _tables(evals: list) -> list[Section]:
+    flagged = tables.hold_flag_table(evals)  # None without a hold-still baseline
+    subtasks = "Teachers and baselines" if tables.given_baselines(evals) else "Teachers"
     return [Section("Table 1", [], [tables.table1(evals)]),
-            Section("Teachers per sub-task (appendix C.1)", [], tables.subtask_tables(evals)),
+            Section(f"{subtasks} per sub-task (appendix C.1)", [],
+                    [*tables.subtask_tables(evals), *([flagged] if flagged else [])]),
             Section("Students per category (appendix C.2)", [], tables.category_tables(evals)),
             Section("ε sensitivity and K future steps", [], [tables.epsilon_table(evals), tables.k_table(evals)])]
 

@@ -17,7 +17,8 @@ from typing import Any
 from bidexhd.tasks.taskset import SPLITS
 
 Group = tuple[str, str, str]
-POLICIES = ("teacher", "student", "bc")
+POLICIES = ("teacher", "student", "bc", "baseline")
+"""Baselines (`bidexhd evaluate --baseline`) are evaluation JSON files only; they list their groups like students."""
 EVALUATION_FILE = "evaluation.json"
 
 
@@ -40,6 +41,7 @@ class Evaluation:
     path: Path
     policy: str
     algo: str
+    """Teachers: ippo | ppo | mappo; students: dagger; BC: bc; baselines: hold | replay."""
     ablation: str
     """Teachers' reward ablation; "none" for students and BC."""
     teacher_algo: str | None
