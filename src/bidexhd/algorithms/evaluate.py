@@ -65,6 +65,7 @@ def evaluate_checkpoint(checkpoint: str | Path, *, taskset: str | Path | None = 
     taskset_path = str(taskset or config.taskset)
     loaded = TaskSet.load(taskset_path)
     env_config = config.env_config()
+    env_config.reference_start_share = 0.0  # evaluation starts from the task's true initial state, always
     run = TeacherRun(str(path), path, config, payload["modules"])
 
     def run_split(tasks: list[Task]) -> dict[str, Tensor]:
@@ -80,7 +81,8 @@ def evaluate_checkpoint(checkpoint: str | Path, *, taskset: str | Path | None = 
                                      env_config.thresholds, episodes, f"group {list(config.group)}")
     return {"schema_version": SCHEMA_VERSION, "policy": "teacher", "checkpoint": str(path),
             "iteration": payload["iteration"], "env_steps": payload["env_steps"], "group": list(config.group),
-            "algo": config.algo, "ablation": config.ablation, "taskset": taskset_path,
+            "algo": config.algo, "ablation": config.ablation, "action_mode": env_config.action_mode,
+            "taskset": taskset_path,
             "thresholds": list(env_config.thresholds), "episodes_per_task": episodes, "deterministic": True,
             "splits": splits, "unseen": unseen}
 
@@ -115,7 +117,7 @@ def first_episode_metrics(env: BimanualEnv, policy: Policy, seed: int,
     obs, _ = env.reset(seed=seed)
     with tqdm(total=n, desc="evaluating", unit="env", leave=False, disable=not show_progress) as bar:
         # an episode lasts at most episode_length steps, so every env is done by then; the margin is for safety
-        for _ in range(2 * env.config.episode_length + 2):
+        for _ in range(2 * env.max_episode_length + 2):
             with torch.no_grad():
                 obs, _, terminated, truncated, info = env.step(policy(obs))
             if "episode" in info:

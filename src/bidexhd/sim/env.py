@@ -21,11 +21,18 @@ from torch import Tensor
 
 from bidexhd.sim.env_config import EnvConfig
 from bidexhd.sim.fused_post_step import FusedPostStep
-from bidexhd.sim.fused_step import joint_controls
+from bidexhd.sim.fused_step import ACTION_MODES, joint_controls
 from bidexhd.sim.leap_constants import HAND_DOF, WRIST_DOF
 from bidexhd.sim.metrics import EpisodeMetrics
 from bidexhd.sim.observations import SENSOR_BLOCKS, observation_layout, side_observation
 from bidexhd.sim.physics import BatchedPhysics
+from bidexhd.sim.reference_tensors import (
+    build_reference_tensors,
+    needed_steps,
+    reference_joints,
+    residual_scales,
+    task_references,
+)
 from bidexhd.sim.reward import side_reward
 from bidexhd.sim.scene import build_scenes
 from bidexhd.sim.stages import StageTracker, tracking_frequency
@@ -50,13 +57,18 @@ class BimanualEnv:
             raise ValueError("no tasks to run: the task set has no valid tasks for this selection")
         self.taskset, self.num_envs, self.device = taskset, num_envs, torch.device(device)
         self.agents = list(SIDES)
+        if self.config.action_mode not in ACTION_MODES:
+            raise ValueError(f"EnvConfig.action_mode '{self.config.action_mode}' is not one of "
+                             f"{', '.join(ACTION_MODES)}")
+        residual = self.config.action_mode == "residual"
+        scenes = (build_scenes(taskset, self.config.scene, self.tasks[:num_envs])  # only tasks some env runs
+                  if self.backend == "cpu" or residual else None)
         if self.backend == "warp":
             from bidexhd.sim.physics_warp import warp_physics  # Warp is an optional extra
 
             self.scene, self.physics, initial = warp_physics(taskset, self.config, self.tasks[:num_envs], num_envs,
                                                              self.device)
         else:
-            scenes = build_scenes(taskset, self.config.scene, self.tasks[:num_envs])  # only tasks some env runs
             self.scene = scenes[0]  # every scene shares this index layout (checked when the scenes are built)
             self.physics = BatchedPhysics([scenes[i % len(scenes)].model for i in range(num_envs)],
                                           self.scene.config.substeps, nthread or os.cpu_count() or 1)
@@ -71,6 +83,11 @@ class BimanualEnv:
                                    free_steps=None if reward.use_stage1 else reward.free_steps)
         self.metrics = EpisodeMetrics(num_envs, self.config.thresholds, self.config.u, self.device)
         self._build_indices()
+        self.episode_limit = torch.full((num_envs,), self.config.episode_length, dtype=torch.long, device=self.device)
+        self.reference, self.reference_next = None, np.zeros((num_envs, 2 * ACTION_SIZE), np.float32)
+        self.residual = np.zeros((num_envs, 2 * ACTION_SIZE), np.float32)
+        if residual:
+            self._build_reference(taskset, scenes)
         self.prev_action = torch.zeros(2 * num_envs, ACTION_SIZE, device=self.device)
         self.targets = torch.zeros(num_envs, 2 * ACTION_SIZE)
         self.initial_obj_pos = torch.zeros(2 * num_envs, 3, device=self.device)
@@ -78,13 +95,39 @@ class BimanualEnv:
         self.blowups = 0
         self._rng = np.random.default_rng(self.config.seed)
         self._onehot = torch.nn.functional.one_hot(self.task_data.identifier, self.config.max_objects).float()
-        self.layout = observation_layout(self.config.max_objects, self.config.include_targets)
+        self.layout = observation_layout(self.config.max_objects, self.config.include_targets, residual)
         self.observation_size = sum(size for _, size in self.layout)
         self.action_size = ACTION_SIZE
         self._quantities: dict[str, Tensor] | None = None
         # CPU: the post-physics work in one compiled pass (fused_step); the torch code below is its definition
         fused = self.backend == "cpu" and self.device.type == "cpu" and self.config.fused_cpu_step
         self._fused = FusedPostStep(self) if fused else None
+
+    def _build_reference(self, taskset: TaskSet, scenes) -> None:
+        """Residual mode: every env's reference joints, its next targets and the episode limits they need."""
+        tasks = self.tasks[: self.num_envs]
+        references = task_references(taskset, tasks, scenes, self.config.reference)
+        initial = [np.stack([s.initial_qpos[getattr(s, side).qpos_adr] for side in SIDES]) for s in scenes]
+        self.reference = build_reference_tensors(references, initial, self.num_envs, self.device)
+        for task_id, reason in self.reference.missing.items():
+            print(f"warning: task {task_id} has no reference hand trajectory ({reason}); its reference holds the "
+                  "initial pose")
+        needed = needed_steps(self.reference, self.task_data.tracking_frequency, self.task_data.track_length,
+                              self.config.u) + self.config.episode_margin
+        self.episode_limit = torch.maximum(self.episode_limit, needed)
+        self._update_reference_next()
+        self._residual_scale = residual_scales(self.config.residual_scale, self.scene.config.embodiment)
+
+    @property
+    def max_episode_length(self) -> int:
+        """The longest episode any env can run (its time-out)."""
+        return int(self.episode_limit.max())
+
+    def _update_reference_next(self) -> None:
+        """Torch path of residual mode: the reference the next control step's residual is added to."""
+        st = self.stages
+        rows = reference_joints(self.reference, st.step, st.reach_step, st.stage2, ahead=1).cpu().numpy()
+        self.reference_next[:] = np.concatenate([rows[: self.num_envs], rows[self.num_envs :]], axis=1)
 
     def _build_indices(self) -> None:
         """Gather indices that read both sides' joints and sensors in one indexing operation each."""
@@ -124,13 +167,17 @@ class BimanualEnv:
         left, right = (actions[s].detach().to("cpu", torch.float32).numpy() for s in SIDES)
         action, targets = np.empty((n, 2 * ACTION_SIZE), np.float32), np.empty((n, 2 * ACTION_SIZE), np.float32)
         stacked, ctrl = np.empty((2 * n, ACTION_SIZE), np.float32), np.zeros((n, self.scene.model.nu))
+        residual = self.residual.copy()
+        scale = self._residual_scale if self.reference is not None else self._smoothing_np
         joint_controls(left, right, self.targets.numpy(), self._low_np, self._span_np, self._smoothing_np,
-                       self.config.action_mode == "absolute", np.float32(self.config.delta_scale), self._actuators,
-                       action, targets, ctrl, stacked)
+                       ACTION_MODES[self.config.action_mode], np.float32(self.config.delta_scale), scale,
+                       self.reference_next, residual, self._actuators, action, targets, ctrl, stacked)
+        self._next_residual = residual
         return torch.from_numpy(action), torch.from_numpy(targets), ctrl, torch.from_numpy(stacked).to(self.device)
 
     def step(self, actions: dict[str, Tensor]):
         _, self.targets, ctrl, self.prev_action = self._controls(actions)
+        self.residual = self._next_residual
         blown = self.physics.step(ctrl)  # numpy (cpu) or a device tensor (warp)
         terms, terminated, truncated, any_done = self._post_step(blown)
         info = {"reward_terms": terms, "blowups": int(blown.sum())}
@@ -172,7 +219,17 @@ class BimanualEnv:
         for adr in self._object_qpos:
             qpos[:, adr : adr + 2] += self._rng.uniform(-self.config.object_noise, self.config.object_noise,
                                                         size=(len(env_ids), 2))
-        self._restart(env_ids, qpos)
+        frames = np.zeros(len(env_ids), dtype=np.int64)
+        if self.reference is not None and self.config.reference_start_share > 0:
+            chosen = self._rng.random(len(env_ids)) < self.config.reference_start_share
+            frames[chosen] = np.floor(self._rng.random(int(chosen.sum()))
+                                      * self.reference.start_frames[env_ids[chosen]]).astype(np.int64)
+            stage1 = self.reference.stage1.cpu().numpy()
+            for k in np.flatnonzero(frames):
+                env = env_ids[k]
+                qpos[k, self._qpos_index.cpu().numpy()] = np.concatenate(
+                    [stage1[env, frames[k]], stage1[env + self.num_envs, frames[k]]])
+        self._restart(env_ids, qpos, frames)
 
     def restart_from(self, env_ids: np.ndarray, qpos: np.ndarray) -> dict[str, Tensor]:
         """Restart envs from full MuJoCo qpos rows instead of the scene's start (a replayed demonstration's first
@@ -180,7 +237,9 @@ class BimanualEnv:
         self._restart(np.asarray(env_ids), np.asarray(qpos, dtype=np.float64))
         return self._observations()
 
-    def _restart(self, env_ids: np.ndarray, qpos: np.ndarray) -> None:
+    def _restart(self, env_ids: np.ndarray, qpos: np.ndarray, frames: np.ndarray | None = None) -> None:
+        """Restart envs from qpos rows; `frames` (reference-state starts) sets their stage-1 clock and episode
+        step to that reference frame, so the reference plays on from it."""
         self.physics.set_state(env_ids, qpos)
         ids = torch.as_tensor(env_ids, dtype=torch.long, device=self.device)
         rows = torch.cat([ids, ids + self.num_envs])
@@ -189,11 +248,19 @@ class BimanualEnv:
             device=self.device)
         self.prev_action[rows] = 0.0
         self.targets[ids.cpu()] = torch.as_tensor(qpos[:, self._qpos_index.cpu().numpy()], dtype=torch.float32)
-        self.episode_step[ids] = 0
         self.stages.reset(ids)
+        self.residual[env_ids] = 0.0
+        if frames is not None and frames.any():
+            start = torch.as_tensor(frames, dtype=torch.long, device=self.device)
+            self.stages.step[ids] = start  # in place: the fused kernel holds views of these tensors
+            self.episode_step[ids] = start
+        else:
+            self.episode_step[ids] = 0
         self._quantities = None
         if self._fused is not None:
-            self._fused.invalidate()
+            self._fused.invalidate()  # its next run writes the reference targets too
+        elif self.reference is not None:
+            self._update_reference_next()
 
     def _read(self) -> dict[str, Tensor]:
         """Both sides' joint and sensor quantities as stacked (2N, ·) tensors."""
@@ -224,8 +291,10 @@ class BimanualEnv:
         terms = self._rewards(self._read())
         terminated = (self.stages.finished(self.task_data.track_length) | self._fell()
                       | torch.as_tensor(blown, device=self.device))
-        truncated = (self.episode_step >= self.config.episode_length) & ~terminated
+        truncated = (self.episode_step >= self.episode_limit) & ~terminated
         by_side = {k: self._split(v) for k, v in terms.items() if k.startswith("r_")}
+        if self.reference is not None:
+            self._update_reference_next()
         return by_side, terminated[:, None], truncated[:, None], bool((terminated | truncated).any())
 
     def _stage2_rows(self) -> Tensor:
@@ -267,6 +336,11 @@ class BimanualEnv:
             tracked = self.task_data.track_pos[self._rows, index]
             extra = {"grasp_centre": q["centre"], "stage2": stage2,
                      "reference": torch.where(stage2[:, None], tracked, self.task_data.reference_pos)}
+        if self.reference is not None:
+            st = self.stages
+            scaled = [2.0 * (reference_joints(self.reference, st.step, st.reach_step, st.stage2, ahead)
+                             - self._low_rows) / self._span_rows - 1.0 for ahead in (0, 1)]
+            extra["reference_joints"] = torch.cat(scaled, dim=1)
         return self._split(side_observation(q, self._onehot, self.prev_action, **extra))
 
 

@@ -6,6 +6,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 from bidexhd.sim.metrics import DEFAULT_THRESHOLDS
+from bidexhd.sim.reference_hands import ReferenceConfig
 from bidexhd.sim.reward import RewardConfig
 from bidexhd.sim.scene import SceneConfig
 from bidexhd.sim.stages import DEFAULT_U
@@ -18,9 +19,23 @@ class EnvConfig:
     """Scene: embodiment, colliders, timestep and substeps (control rate)."""
     reward: RewardConfig = field(default_factory=RewardConfig)
     """The two-stage reward's weights, gates and ablation switches."""
-    action_mode: Literal["absolute", "delta"] = "absolute"
+    action_mode: Literal["absolute", "delta", "residual"] = "absolute"
     """absolute: actions in [-1, 1] map to joint targets over each joint's range (paper); delta: they move
-    the previous target by `delta_scale` × range per step."""
+    the previous target by `delta_scale` × range per step; residual: joint target = the task's reference hand
+    trajectory at the next step (sim/reference_hands.py) + `residual_scale` × action, so zero actions replay
+    the retargeted human motion physically. Stage 1 plays approach, grasp and carry, then holds the last carry
+    frame until the stage switch; stage 2 follows the tracking clock. The observation gains the current and
+    next reference joints."""
+    residual_scale: tuple[float, float, float] = (0.04, 0.3, 0.3)
+    """Residual mode: joint offset at action ±1 for a wrist slide (m), a wrist hinge or arm joint (rad) and a
+    finger joint (rad); the peers use 3–10 cm, 0.03–1 rad and 0.15–0.33 rad (notes/demo-guided-control.md).
+    The offset is smoothed like absolute targets (`hand_smoothing`, `wrist_smoothing`); the reference is not."""
+    reference: ReferenceConfig = field(default_factory=ReferenceConfig)
+    """Residual mode: how the reference hand trajectories are built (cached by task content)."""
+    reference_start_share: float = 0.0
+    """Residual mode, training only: the share of resets that start at a random frame of the approach or grasp
+    segment (hands posed from the reference, objects at their start pose, the stage-1 clock at that frame).
+    Evaluation always starts from the task's true initial state (evaluate.py sets this to 0)."""
     delta_scale: float = 0.05
     """Largest target change per control step in delta mode, as a fraction of the joint range."""
     hand_smoothing: float = 0.1
@@ -31,7 +46,11 @@ class EnvConfig:
     inertia filters the targets; our floating wrist follows a target within ~0.1 s, so unsmoothed exploration
     noise shakes the hand and flings the objects (BENCHMARKS.md: Train r1 0 vs 0.045 after ~57 k env steps)."""
     episode_length: int = 300
-    """Control steps per episode (6 s at 50 Hz): time to grasp and lift plus the ~2 s GRAB segments."""
+    """Control steps per episode (6 s at 50 Hz): time to grasp and lift plus the ~2 s GRAB segments. In residual
+    mode an env's limit is raised where its task needs more: the whole stage-1 reference, the u-step hold and the
+    tracked segment at the tracking clock, plus `episode_margin`, so no tracked segment is cut by the time-out."""
+    episode_margin: int = 20
+    """Residual mode: control steps of slack on top of what a task's reference needs (see episode_length)."""
     u: int = DEFAULT_U
     """Consecutive control steps both objects must stay within ε_succ of their reference to end stage 1."""
     f: int | None = None
@@ -66,6 +85,10 @@ class EnvConfig:
     """Contact and constraint buffer sizes and CUDA-graph use of the "warp" backend."""
 
     def __post_init__(self) -> None:
+        if not 0.0 <= self.reference_start_share <= 1.0:
+            raise ValueError(f"EnvConfig.reference_start_share must be in [0, 1], got {self.reference_start_share}")
+        if self.episode_length < 1:
+            raise ValueError(f"EnvConfig.episode_length must be >= 1, got {self.episode_length}")
         for name in ("hand_smoothing", "wrist_smoothing"):
             if not 0.0 < getattr(self, name) <= 1.0:
                 raise ValueError(f"EnvConfig.{name} must be in (0, 1], got {getattr(self, name)}")

@@ -36,6 +36,16 @@ class FusedPostStep:
                                          st.stage2.numpy())
         self.metrics = kernel.MetricArrays(me._eps.numpy().ravel(), me.run.numpy(), me.r1.numpy(), me.hits.numpy(),
                                            me.pending.numpy(), me.index.numpy(), me.length.numpy())
+        if env.reference is not None:
+            r = env.reference
+            self.reference = kernel.ReferenceArrays(r.stage1.numpy(), r.stage1_length.numpy(), r.track.numpy(),
+                                                    r.track_length.numpy(), env.reference_next)
+        else:
+            placeholder = np.zeros((2 * n, 1, kernel.JOINTS), np.float32)
+            lengths = np.ones(n, np.int64)
+            self.reference = kernel.ReferenceArrays(placeholder, lengths, placeholder, lengths,
+                                                    np.zeros((n, 2 * kernel.JOINTS), np.float32))
+        self._episode_limit = env.episode_limit.numpy()
         self._shapes = (2 * n, env.observation_size, n)
         self._episode_step, self._no_blow_up = env.episode_step.numpy(), np.zeros(n, np.bool_)
         self.observations: Tensor | None = None
@@ -53,7 +63,7 @@ class FusedPostStep:
         done = kernel.post_step(advance, env.physics.state, env.physics.sensordata, self.params, self.layout,
                                 self.task, self.stages, self.metrics, env.prev_action.numpy(), out,
                                 self._no_blow_up if blown is None else blown, self._episode_step,
-                                env.config.episode_length)
+                                self._episode_limit, self.reference)
         self.observations, self._quantities = torch.from_numpy(out.observations), out.quantities
         left, right = (side.unbind(0) for side in torch.from_numpy(out.terms))  # one call makes all six views
         by_side = {name: {"left": a, "right": b} for name, a, b in zip(kernel.TERMS, left, right, strict=True)}

@@ -62,6 +62,7 @@ class StepParams(NamedTuple):
     workspace_x: float
     workspace_y: float
     include_targets: bool
+    residual: bool  # residual action mode: observe the reference joints and write the next targets' reference
 
 
 class Layout(NamedTuple):
@@ -83,6 +84,17 @@ class TaskArrays(NamedTuple):
     frequency: np.ndarray  # (N,) int64
     identifier: np.ndarray  # (2N,) int64
     initial_pos: np.ndarray  # (2N, 3) the object's position at reset
+
+
+class ReferenceArrays(NamedTuple):
+    """Residual mode's reference joints (reference_tensors.ReferenceTensors as numpy views) and the output row of
+    the next control step's reference targets; 1-row placeholders in the other modes."""
+
+    stage1: np.ndarray  # (2N, L1, 22) float32
+    stage1_length: np.ndarray  # (N,) int64
+    track: np.ndarray  # (2N, L2, 22) float32
+    track_length: np.ndarray  # (N,) int64
+    next: np.ndarray  # (N, 44) float32, written: the reference the next control step's residual is added to
 
 
 class StageArrays(NamedTuple):
@@ -116,22 +128,31 @@ class Outputs(NamedTuple):
     truncated: np.ndarray  # (N, 1) bool: the episode ran out of time
 
 
+ABSOLUTE, DELTA, RESIDUAL = 0, 1, 2
+ACTION_MODES = {"absolute": ABSOLUTE, "delta": DELTA, "residual": RESIDUAL}
+
+
 @numba.njit(cache=True)
-def joint_controls(left, right, previous, low, span, smoothing, absolute, delta_scale, actuators, action, targets,
-                   ctrl, stacked):
+def joint_controls(left, right, previous, low, span, smoothing, mode, delta_scale, residual_scale, reference, residual,
+                   actuators, action, targets, ctrl, stacked):
     """Both hands' actions (N, 22) each → clipped actions and joint targets (N, 44), MuJoCo ctrl (N, nu) and the
     actions stacked by side (2N, 22). Absolute: the target moves `smoothing` of the way from `previous` to the
-    commanded joint value; delta: it moves by action × delta_scale × range, inside the range. Float32
-    arithmetic throughout, whichever backend steps the physics next."""
+    commanded joint value; delta: it moves by action × delta_scale × range, inside the range; residual: the offset
+    `residual` (N, 44, updated in place) moves `smoothing` of the way to action × residual_scale and the target is
+    reference + offset, inside the range. Float32 arithmetic throughout, whichever backend steps the physics next."""
     n, one, half = left.shape[0], np.float32(1.0), np.float32(0.5)
     for i in range(n):
         for c in range(2 * JOINTS):
             side, j = c // JOINTS, c % JOINTS
             a = min(max(left[i, j] if side == 0 else right[i, j], -one), one)
-            if absolute:
+            if mode == ABSOLUTE:
                 target = previous[i, c] + smoothing[c] * (low[c] + half * (a + one) * span[c] - previous[i, c])
-            else:
+            elif mode == DELTA:
                 target = min(max(previous[i, c] + a * (delta_scale * span[c]), low[c]), low[c] + span[c])
+            else:
+                offset = residual[i, c] + smoothing[c] * (a * residual_scale[c] - residual[i, c])
+                residual[i, c] = offset
+                target = min(max(reference[i, c] + offset, low[c]), low[c] + span[c])
             action[i, c], targets[i, c], stacked[side * n + i, j] = a, target, a
             ctrl[i, actuators[c]] = target
 
@@ -223,12 +244,38 @@ def _raw_index(st, task, env) -> int:
 
 
 @numba.njit(cache=True)
+def _reference_row(ref, st, env, n, ahead):
+    """Row index into stage1 (stage 1) or track (stage 2) of env `env`, `ahead` steps on (reference_tensors)."""
+    if st.stage2[env]:
+        return min(max(st.step[env] + ahead - st.reach_step[env], 0), ref.track_length[env] - 1)
+    return min(st.step[env] + ahead, ref.stage1_length[env] - 1)
+
+
+@numba.njit(cache=True)
+def _write_reference(ref, st, env, n, lay, obs):
+    """Residual mode: the next step's reference targets of env `env`, and both rows' scaled current and next
+    reference joints at the end of their observations."""
+    now, ahead = _reference_row(ref, st, env, n, 0), _reference_row(ref, st, env, n, 1)
+    source = ref.track if st.stage2[env] else ref.stage1
+    start = obs.shape[1] - 2 * JOINTS
+    for side in range(2):
+        row = side * n + env
+        for j in range(JOINTS):
+            c = side * JOINTS + j
+            ref.next[env, c] = source[row, ahead, j]
+            obs[row, start + j] = 2.0 * (source[row, now, j] - lay.low[c]) / lay.span[c] - 1.0
+            obs[row, start + JOINTS + j] = 2.0 * (source[row, ahead, j] - lay.low[c]) / lay.span[c] - 1.0
+
+
+@numba.njit(cache=True)
 def _observe_row(p, q, row, task, stage2, index, prev_action, obs):
-    """One row of observations.side_observation: the quantities, one-hot id, previous action, targets."""
+    """One row of observations.side_observation: the quantities, one-hot id, previous action, targets (the
+    reference block of the residual mode is `_write_reference`'s)."""
     for k in range(CENTRE_START):
         obs[row, k] = q[row, k]
     start = CENTRE_START
-    max_objects = obs.shape[1] - CENTRE_START - JOINTS - (TARGET_SIZE if p.include_targets else 0)
+    max_objects = (obs.shape[1] - CENTRE_START - JOINTS - (TARGET_SIZE if p.include_targets else 0)
+                   - (2 * JOINTS if p.residual else 0))
     for k in range(max_objects):
         obs[row, start + k] = 0.0
     obs[row, start + task.identifier[row]] = 1.0
@@ -249,7 +296,8 @@ def _observe_row(p, q, row, task, stage2, index, prev_action, obs):
 
 
 @numba.njit(cache=True)
-def post_step(advance, state, sensors, p, lay, task, st, me, prev_action, out, blown, episode_step, episode_length):
+def post_step(advance, state, sensors, p, lay, task, st, me, prev_action, out, blown, episode_step, episode_length,
+              reference):
     """After the physics: read every row, and with `advance` move the stage machine, the metrics and the episode
     clock one step, score the reward and decide terminations; then write the observations. Without `advance`
     (after resets) only the read and the observations happen, from the current stage state. Returns the number
@@ -284,10 +332,12 @@ def post_step(advance, state, sensors, p, lay, task, st, me, prev_action, out, b
                 d_track[side] = _reward_row(p, out.quantities, row, task, d_ref[side], stage2, index, out.terms)
                 lost = lost or _lost(p, out.quantities, row)
             _observe_row(p, out.quantities, row, task, stage2, index, prev_action, out.observations)
+        if p.residual:
+            _write_reference(reference, st, env, n, lay, out.observations)
         if advance:
             episode_step[env] += 1
             out.terminated[env, 0] = (stage2 and raw >= last) or lost or blown[env]
-            out.truncated[env, 0] = episode_step[env] >= episode_length and not out.terminated[env, 0]
+            out.truncated[env, 0] = episode_step[env] >= episode_length[env] and not out.terminated[env, 0]
             if out.terminated[env, 0] or out.truncated[env, 0]:
                 done += 1
             _advance_metrics(me, env, d_ref, d_track, stage2, index, task.track_length[env], p.u)
@@ -324,4 +374,5 @@ def params_from_config(config, table_height: float, workspace_centre: tuple[floa
         free_steps=-1 if r.use_stage1 else int(r.free_steps), velocity_scale=float(config.velocity_scale),
         table_height=float(table_height), fall_depth=float(config.fall_depth),
         max_object_distance=float(config.max_object_distance), workspace_x=float(workspace_centre[0]),
-        workspace_y=float(workspace_centre[1]), include_targets=bool(config.include_targets))
+        workspace_y=float(workspace_centre[1]), include_targets=bool(config.include_targets),
+        residual=config.action_mode == "residual")

@@ -13,6 +13,7 @@ Layout, in order (`observation_layout` returns the exact list for a config):
 | obj_id | max_objects | one-hot object identifier, stable over the task set |
 | prev_action | 22 | previous action in [-1, 1] |
 | targets (optional) | 19 | grasp centre − palm (3), − each tip (12); reference − object (3); stage-2 flag (1) |
+| reference (residual mode) | 44 | current then next reference joints (`reference_tensors`), scaled like joint_pos |
 
 The paper's teacher sees no target; the public code adds the grasp-centre offsets (its `relps`). With
 `include_targets=False` the observation is exactly the paper's o_t plus the previous action.
@@ -31,17 +32,20 @@ FIXED_BLOCKS = (("joint_pos", 22), ("joint_vel", 22), ("palm_pos", 3), ("palm_qu
 TARGET_SIZE = 19
 
 
-def observation_layout(max_objects: int, include_targets: bool) -> list[tuple[str, int]]:
+def observation_layout(max_objects: int, include_targets: bool, residual: bool = False) -> list[tuple[str, int]]:
     layout = [*FIXED_BLOCKS, ("obj_id", max_objects), ("prev_action", 22)]
     if include_targets:
         layout.append(("targets", TARGET_SIZE))
+    if residual:
+        layout.append(("reference", 44))
     return layout
 
 
 def side_observation(q: dict[str, Tensor], obj_id_onehot: Tensor, prev_action: Tensor,
                      grasp_centre: Tensor | None = None, reference: Tensor | None = None,
-                     stage2: Tensor | None = None) -> Tensor:
-    """Concatenate blocks into (rows, size) for any stack of rows; targets are added when `grasp_centre` is given.
+                     stage2: Tensor | None = None, reference_joints: Tensor | None = None) -> Tensor:
+    """Concatenate blocks into (rows, size) for any stack of rows; targets are added when `grasp_centre` is given,
+    the residual mode's scaled (current, next) reference joints (rows, 44) when `reference_joints` is.
 
     `q` holds joint_pos_scaled, joint_vel, the sensor blocks and `fingertips` (rows, 4, 3).
     """
@@ -51,4 +55,6 @@ def side_observation(q: dict[str, Tensor], obj_id_onehot: Tensor, prev_action: T
     if grasp_centre is not None:
         blocks += [grasp_centre - q["palm_pos"], (grasp_centre[:, None] - q["fingertips"]).reshape(n, 12),
                    reference - q["obj_pos"], stage2.to(q["palm_pos"].dtype)[:, None]]
+    if reference_joints is not None:
+        blocks.append(reference_joints)
     return torch.cat(blocks, dim=1)

@@ -1,0 +1,91 @@
+"""Per-env reference hand joints for the residual action mode, stacked like the env's rows (left 0..N-1, right
+N..2N-1), and the index rule both the torch path and the fused CPU kernel follow.
+
+Stage 1 plays row min(step + ahead, L1 − 1) of the stage-1 reference (approach, grasp, carry, then its last frame
+held); stage 2 plays row min(step + ahead − reach_step, L2 − 1) of the tracked reference. `ahead` = 0 gives the
+current reference (observed), 1 the target of the next control step (what the residual is added to).
+A task whose reference could not be built holds its initial joints (a constant reference: zero residual is the
+hold-still policy there); `missing` names those tasks with the reason.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from bidexhd.sim.leap_constants import HAND_DOF, WRIST_DOF
+from bidexhd.sim.reference_hands import ReferenceConfig, ReferenceHands, reference_hands
+from bidexhd.sim.scene import Scene
+from bidexhd.tasks.taskset import Task, TaskSet
+
+
+@dataclass
+class ReferenceTensors:
+    stage1: Tensor  # (2N, L1max, 22) joint values, padded with each env's last row
+    stage1_length: Tensor  # (N,) long
+    track: Tensor  # (2N, L2max, 22)
+    track_length: Tensor  # (N,) long
+    start_frames: np.ndarray  # (N,) rows [0, start_frames) of stage 1 a reference-state start may begin at
+    missing: dict[str, str] = field(default_factory=dict)  # task id -> why it has no reference
+
+
+def task_references(taskset: TaskSet, tasks: Sequence[Task], scenes: Sequence[Scene],
+                    config: ReferenceConfig) -> list[ReferenceHands]:
+    return [reference_hands(taskset, task, scene, config) for task, scene in zip(tasks, scenes, strict=True)]
+
+
+def build_reference_tensors(references: Sequence[ReferenceHands], initial_joints: Sequence[np.ndarray],
+                            num_envs: int, device: torch.device) -> ReferenceTensors:
+    """`references[m]` and `initial_joints[m]` ((2, 22): the scene's start joints) of task m; env i runs task
+    i mod M."""
+    missing = {r.task_id: r.reason for r in references if not r.valid}
+    per_task = []
+    for reference, initial in zip(references, initial_joints, strict=True):
+        if reference.valid:
+            per_task.append((reference.stage1, reference.track, reference.segments["grasp"][1]))
+        else:
+            held = np.asarray(initial)[None]
+            per_task.append((held, held, 1))
+    envs = [per_task[i % len(per_task)] for i in range(num_envs)]
+
+    def padded(arrays: list[np.ndarray]) -> Tensor:
+        length = max(len(a) for a in arrays)
+        rows = [np.concatenate([a, np.repeat(a[-1:], length - len(a), 0)]) for a in arrays]
+        stacked = np.stack(rows)  # (N, L, 2, 22)
+        return torch.as_tensor(np.concatenate([stacked[:, :, 0], stacked[:, :, 1]]), dtype=torch.float32,
+                               device=device)
+
+    return ReferenceTensors(
+        stage1=padded([e[0] for e in envs]),
+        stage1_length=torch.as_tensor([len(e[0]) for e in envs], dtype=torch.long, device=device),
+        track=padded([e[1] for e in envs]),
+        track_length=torch.as_tensor([len(e[1]) for e in envs], dtype=torch.long, device=device),
+        start_frames=np.array([e[2] for e in envs]), missing=missing)
+
+
+def reference_joints(ref: ReferenceTensors, step: Tensor, reach_step: Tensor, stage2: Tensor, ahead: int) -> Tensor:
+    """(2N, 22) reference joints of every row `ahead` control steps after the current one (see the module doc)."""
+    one = torch.ones_like(step)
+    index1 = torch.minimum(step + ahead, ref.stage1_length - one)
+    index2 = torch.minimum((step + ahead - reach_step).clamp_min(0), ref.track_length - one)
+    rows = torch.arange(ref.stage1.shape[0], device=step.device)
+    both = lambda x: torch.cat((x, x))  # noqa: E731
+    first = ref.stage1[rows, both(index1)]
+    second = ref.track[rows, both(index2)]
+    return torch.where(both(stage2)[:, None], second, first)
+
+
+def needed_steps(ref: ReferenceTensors, frequency: Tensor, track_length: Tensor, u: int) -> Tensor:
+    """(N,) control steps an env's episode needs: the stage-1 reference, the u-step hold, the tracked segment."""
+    return ref.stage1_length + u + (track_length - 1) * frequency
+
+
+def residual_scales(scale: Sequence[float], embodiment: str) -> np.ndarray:
+    """(44,) offset per unit action of both sides' joints from (wrist slide, wrist hinge or arm joint, finger)."""
+    slide, hinge, finger = (float(x) for x in scale)
+    wrist = [slide] * 3 + [hinge] * 3 if embodiment == "floating" else [hinge] * WRIST_DOF
+    return np.array((wrist + [finger] * HAND_DOF) * 2, dtype=np.float32)

@@ -1,0 +1,231 @@
+"""Reference hand trajectories (sim/reference_hands.py) on real GRAB tasks, and the residual action mode."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+import math
+
+import mujoco
+import numpy as np
+import pytest
+import torch
+
+from bidexhd.sim import leap_constants as leap
+from bidexhd.sim import reference_hands as rh
+from bidexhd.sim.env import BimanualEnv
+from bidexhd.sim.env_config import EnvConfig
+from bidexhd.sim.scene import build_scenes
+from bidexhd.tasks.taskset import TaskSet
+from bidexhd.utils.rotations import quat_distance
+from factories import benchmark_taskset_file
+
+
+@functools.cache
+def taskset() -> TaskSet:
+    """Two knife pairs of (lift, utensil, shape): all Train."""
+    return TaskSet.load(benchmark_taskset_file(("lift", "utensil", "shape"), 2, min_group_size_for_test=99))
+
+
+@functools.cache
+def reference(index: int = 0) -> rh.ReferenceHands:
+    task = taskset().tasks[index]
+    return rh.build_reference(build_scenes(taskset(), None, [task])[0], task)
+
+
+def test_kinematic_replay_keeps_the_palms_within_the_validation_tolerance():
+    task = taskset().tasks[0]
+    scene = build_scenes(taskset(), None, [task])[0]
+    ref = reference(0)
+    assert ref.valid, ref.reason
+    data, quat, misses = mujoco.MjData(scene.model), np.zeros(4), 0
+    for k, row in enumerate(ref.track):  # GRAB at 50 fps and 50 Hz control: one row per demo frame
+        frame = task.reference + k
+        data.qpos[:] = scene.initial_qpos
+        for s, side in enumerate(leap.SIDES):
+            data.qpos[scene.sides[side].qpos_adr] = row[s]
+        mujoco.mj_kinematics(scene.model, data)
+        for side in leap.SIDES:
+            site = scene.sides[side].palm_site_id
+            position = np.linalg.norm(data.site_xpos[site] - task.trajectory[f"{side}_palm_pos"][frame])
+            mujoco.mju_mat2Quat(quat, data.site_xmat[site])
+            rotation = quat_distance(quat, task.trajectory[f"{side}_palm_quat"][frame])
+            misses += position > 0.03 or rotation > 0.5  # ReplayConfig's palm thresholds
+    assert len(ref.track) == task.track_length
+    assert misses / (2 * len(ref.track)) <= 0.05
+    assert ref.palm_error["share_missing"] <= 0.05
+
+
+def test_per_step_joint_changes_are_bounded_and_the_reference_is_whole():
+    config, ref = rh.ReferenceConfig(), reference(0)
+    whole = np.concatenate([ref.stage1, ref.track])
+    assert np.isfinite(whole).all()
+    velocity, acceleration = rh._bounds(config, "floating")
+    steps = np.diff(whole, axis=0)
+    assert (np.abs(steps) <= velocity + 1e-9).all()
+    assert (np.abs(np.diff(steps, axis=0)) <= 2 * acceleration + 1e-9).all()  # ×2: a joint-range clip may stop it
+    # segments tile stage 1, and the episode starts at the scene's initial joints
+    seg = ref.segments
+    assert seg["approach"][0] == 0 and seg["approach"][1] == seg["grasp"][0] and seg["grasp"][1] == seg["carry"][0]
+    assert seg["carry"][1] == len(ref.stage1)
+    scene = build_scenes(taskset(), None, [taskset().tasks[0]])[0]
+    for s, side in enumerate(leap.SIDES):
+        np.testing.assert_allclose(ref.stage1[0, s], scene.initial_qpos[scene.sides[side].qpos_adr])
+
+
+def test_the_raw_retargeting_jumps_where_the_reference_does_not():
+    """Why the smoothing exists: the retargeted joints of the same task change by far more per frame."""
+    from bidexhd.sim.retarget import retarget_task
+
+    task = taskset().tasks[0]
+    scene = build_scenes(taskset(), None, [task])[0]
+    raw = retarget_task(scene, task).joints
+    raw_step = max(np.abs(np.diff(raw[s][task.reference:], axis=0)).max() for s in leap.SIDES)
+    assert raw_step > max(rh.ReferenceConfig().max_velocity)
+    assert np.abs(np.diff(reference(0).track, axis=0)).max() <= max(rh.ReferenceConfig().max_velocity) + 1e-9
+
+
+def test_rate_limiter_follows_and_never_overshoots_a_step():
+    target = np.concatenate([np.zeros(5), np.ones(60)])[:, None]
+    out = rh.limit_rates(target, np.array([0.1]), np.array([0.02]))
+    assert out.max() <= 1.0 + 1e-9 and abs(out[-1, 0] - 1.0) < 1e-9
+    assert np.abs(np.diff(out[:, 0])).max() <= 0.1 + 1e-12
+
+
+def test_cache_hit_and_miss_give_identical_arrays():
+    task = taskset().tasks[1]
+    scene = build_scenes(taskset(), None, [task])[0]
+    miss = rh.reference_hands(taskset(), task, scene)
+    path = rh.cache_dir("reference_hands") / f"{rh.cache_key(taskset(), task, scene, rh.ReferenceConfig())}.npz"
+    assert path.exists()
+    hit = rh.reference_hands(taskset(), task, scene)
+    uncached = rh.build_reference(scene, task)
+    for other in (hit, uncached):
+        np.testing.assert_array_equal(other.stage1, miss.stage1)
+        np.testing.assert_array_equal(other.track, miss.track)
+        assert other.segments == miss.segments and other.valid == miss.valid
+    changed = rh.ReferenceConfig(grip_squeeze=0.2)
+    assert rh.cache_key(taskset(), task, scene, changed) != rh.cache_key(taskset(), task, scene, rh.ReferenceConfig())
+
+
+def test_a_reference_that_cannot_be_built_is_flagged_with_empty_arrays(monkeypatch):
+    task = taskset().tasks[0]
+    scene = build_scenes(taskset(), None, [task])[0]
+    strict = rh.build_reference(scene, task, rh.ReferenceConfig(palm_position_tolerance=0.0))
+    assert not strict.valid and "miss their targets" in strict.reason
+    assert strict.stage1.shape == (0, 2, 22) and strict.track.shape == (0, 2, 22)
+
+    def broken(self, task):
+        raise RuntimeError("QP infeasible")
+
+    monkeypatch.setattr(rh.Retargeter, "retarget", broken)
+    failed = rh.build_reference(scene, task)
+    assert not failed.valid and "QP infeasible" in failed.reason and failed.stage1.size == 0
+
+
+def residual_env(**changes) -> BimanualEnv:
+    config = EnvConfig(action_mode="residual", object_noise=0.0, **changes)
+    return BimanualEnv(taskset(), 2, nthread=1, config=config, tasks=taskset().tasks)
+
+
+def test_zero_residual_targets_are_the_reference_and_episodes_fit_the_reference():
+    env = residual_env(episode_length=10)
+    try:
+        obs, _ = env.reset(seed=0)
+        assert obs["left"].shape[1] == env.observation_size
+        ref = env.reference
+        zero = {s: torch.zeros(2, 22) for s in ("left", "right")}
+        switched = 0
+        for _ in range(40):  # the knife tasks start within ε of x̂_0: stage 2 begins after u steps
+            _, targets, _ = env.controls(zero)
+            st = env.stages
+            if st.stage2[0]:
+                switched += 1
+                row = min(int(st.step[0] - st.reach_step[0]) + 1, int(ref.track_length[0]) - 1)
+                source = ref.track
+            else:
+                row, source = min(int(st.step[0]) + 1, int(ref.stage1_length[0]) - 1), ref.stage1
+            expected = np.concatenate([source[0, row].numpy(), source[2, row].numpy()])  # env 0: rows 0 and N
+            np.testing.assert_allclose(targets[0].numpy(), expected, atol=1e-6)
+            env.step(zero)
+        assert switched > 0
+        # the observation ends with the scaled current and next reference joints
+        low, span = env._low_np[:22], env._span_np[:22]
+        current = obs["left"][0, -44:-22].numpy()
+        np.testing.assert_allclose(current, 2 * (ref.stage1[0, 0].numpy() - low) / span - 1, atol=1e-5)
+        needed = ref.stage1_length + env.config.u + (env.task_data.track_length - 1) + env.config.episode_margin
+        assert torch.equal(env.episode_limit, needed)  # raised from 10: no tracked segment is cut by the time-out
+    finally:
+        env.close()
+
+
+def test_residual_mode_fused_and_torch_steps_agree():
+    envs = [residual_env(fused_cpu_step=fused, reference_start_share=0.5) for fused in (True, False)]
+    try:
+        first = [env.reset(seed=3)[0] for env in envs]
+        torch.testing.assert_close(first[0]["left"], first[1]["left"])
+        generator = torch.Generator().manual_seed(1)
+        for step in range(60):
+            actions = {s: torch.rand(2, 22, generator=generator) * 2 - 1 for s in ("left", "right")}
+            out = [env.step(actions) for env in envs]
+            for side in ("left", "right"):
+                torch.testing.assert_close(out[0][0][side], out[1][0][side], atol=2e-4, rtol=1e-4,
+                                           msg=lambda m, t=step: f"step {t}: {m}")
+            np.testing.assert_allclose(envs[0].reference_next, envs[1].reference_next)
+    finally:
+        for env in envs:
+            env.close()
+
+
+def test_reference_state_starts_pose_the_hands_and_advance_the_clock():
+    env = residual_env(reference_start_share=1.0, seed=5)
+    try:
+        env.reset(seed=5)
+        steps = env.stages.step.clone()
+        assert (steps < torch.as_tensor(env.reference.start_frames)).all()
+        qpos = env.physics.qpos
+        for i in range(env.num_envs):
+            frame = int(steps[i])
+            joints = qpos[i, env._qpos_index.numpy()]
+            stage1 = env.reference.stage1
+            expected = np.concatenate([stage1[i, frame].numpy(), stage1[i + 2, frame].numpy()])
+            np.testing.assert_allclose(joints, expected, atol=1e-5)
+            assert int(env.episode_step[i]) == frame
+        # objects still start at their start pose: reference starts move only the hands
+        fresh = residual_env()
+        fresh.reset(seed=5)
+        for adr in env._object_qpos:
+            np.testing.assert_allclose(qpos[:, adr:adr + 7], fresh.physics.qpos[:, adr:adr + 7])
+        fresh.close()
+    finally:
+        env.close()
+
+
+def test_evaluation_config_never_starts_from_a_reference_state(monkeypatch):
+    """evaluate_checkpoint zeroes reference_start_share whatever the teacher trained with."""
+    from bidexhd.algorithms import evaluate
+
+    seen = []
+
+    class Stop(Exception):
+        pass
+
+    def fake_env(taskset, num_envs, **kwargs):
+        seen.append(kwargs["config"].reference_start_share)
+        raise Stop
+
+    monkeypatch.setattr(evaluate, "BimanualEnv", fake_env)
+    from bidexhd.algorithms.teacher_config import TeacherConfig
+
+    config = TeacherConfig(taskset="x.npz", env_overrides={"action_mode": "residual", "reference_start_share": 0.7})
+    assert math.isclose(config.env_config().reference_start_share, 0.7)
+    monkeypatch.setattr(evaluate, "resolve_checkpoint", lambda path: path)
+    monkeypatch.setattr(evaluate, "load_checkpoint", lambda path: {"config": config.to_dict(), "modules": {},
+                                                                   "iteration": 1, "env_steps": 1})
+    monkeypatch.setattr(evaluate.TaskSet, "load", lambda path: taskset())
+    monkeypatch.setattr(evaluate, "TeacherRun", lambda *args: None)
+    cfg = dataclasses.replace(config, group=taskset().tasks[0].group)
+    monkeypatch.setattr(evaluate.TeacherConfig, "from_dict", classmethod(lambda cls, data: cfg))
+    with pytest.raises(Stop):
+        evaluate.evaluate_checkpoint("run", episodes=1)
+    assert seen == [0.0]
