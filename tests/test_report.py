@@ -1,4 +1,4 @@
-"""Reports from small fixture runs: what each table cell averages, "not run" rows, files the report references."""
+"""Reports from small fixture runs: what each table cell averages, rows that ran, files the report references."""
 
 from __future__ import annotations
 
@@ -11,8 +11,11 @@ import pytest
 
 import report_factory as rf
 from bidexhd.cli.main import main
-from bidexhd.report import tables
+from bidexhd.report import paper_numbers, rows, tables
 from bidexhd.report.build import ReportOptions, build_report
+from bidexhd.report.cells import NOT_RUN
+from bidexhd.report.document import Table
+from bidexhd.report.headline import headline_table
 from bidexhd.report.runs import ReportInputError, load_run, load_runs
 
 A, B = ("lift", "utensil", "shape"), ("lift", "vessel", "figure")
@@ -30,42 +33,50 @@ def runs(tmp_path) -> list[Path]:
             rf.teacher(root, "mappo-a", A, {"train": [0.9]}, algo="mappo")]  # in no table
 
 
-def rows_by_name(table: tables.Table) -> dict[str, list[str]]:
+def rows_by_name(table: Table) -> dict[str, list[str]]:
     return {row[0]: row[1:] for row in table.rows}
 
 
-def test_table1_averages_groups_then_tasks_and_never_fills_rows_not_run(runs):
-    evals = tables.evaluations(load_runs(runs))
-    rows = rows_by_name(tables.table1(evals))
-    assert list(rows) == [spec.name for spec in tables.TABLE1_ROWS]
+def ours(table: Table) -> dict[str, list[str]]:
+    """Our rows of the headline table (not the paper's), without the Source column."""
+    return {row[0]: row[2:] for row in table.rows if row[1].startswith("ours")}
+
+
+def test_table1_averages_groups_then_tasks_and_shows_only_rows_that_ran(runs):
+    evals = rows.evaluations(load_runs(runs))
+    table = headline_table(evals, None)
+    ran = ours(table)
+    assert list(ran) == ["BiDexHD-PPO", "BiDexHD-IPPO", "BC", "BiDexHD-IPPO+DAgger"]  # the others did not run
     # IPPO: Train r1 = mean(group A (1.0 + 0.5) / 2, group B 0.25) = 0.5, not the task mean 0.583; r2 is half of r1
-    assert rows["BiDexHD-IPPO"] == ["50.00", "25.00", "40.00", "20.00", "20.00", "10.00"]
-    assert rows["BiDexHD-PPO"] == ["60.00", "30.00", "--", "--", "--", "--"]
-    for name in ("BiDexHD-IPPO (w/o stage-1)", "BiDexHD-IPPO (w/o gc)", "BiDexHD-IPPO (w/o bonus)",
-                 "BiDexHD-PPO+DAgger"):
-        assert rows[name] == [tables.NOT_RUN] * 6
-    assert rows["BC"][:2] == ["0.00", "0.00"]
-    assert rows["BiDexHD-IPPO+DAgger"] == ["50.00", "25.00", "--", "--", "30.00", "15.00"]  # K = 5 only
+    assert ran["BiDexHD-IPPO"][:6] == ["50.00", "25.00", "40.00", "20.00", "20.00", "10.00"]
+    assert ran["BiDexHD-IPPO"][6:] == ["2 ep × 3 tasks", "2 ep", "2 ep"]  # n per split
+    assert ran["BiDexHD-PPO"][:6] == ["60.00", "30.00", "--", "--", "--", "--"]
+    assert ran["BC"][:2] == ["0.00", "0.00"]
+    assert ran["BiDexHD-IPPO+DAgger"][:6] == ["50.00", "25.00", "--", "--", "30.00", "15.00"]  # K = 5 only
+    assert [row[1] for row in table.rows].count(paper_numbers.LABEL) == 4  # one paper row beside each of ours
 
 
 def test_subtask_category_epsilon_and_k_tables(runs):
-    evals = tables.evaluations(load_runs(runs))
+    evals = rows.evaluations(load_runs(runs))
     by_title = {t.title.split(" per sub-task")[0]: t for t in tables.subtask_tables(evals)}
+    assert list(by_title) == ["BiDexHD-PPO", "BiDexHD-IPPO"]
     ippo = rows_by_name(by_title["BiDexHD-IPPO"])
     assert [row[1] for row in by_title["BiDexHD-IPPO"].rows] == ["(lift, utensil, shape)", "(lift, vessel, figure)",
                                                                    "--"]
-    assert ippo["Average"][1:] == ["50.00", "25.00", "40.00", "20.00", "20.00", "10.00"]
+    assert ippo["Average"][1:7] == ["50.00", "25.00", "40.00", "20.00", "20.00", "10.00"]
     assert by_title["BiDexHD-IPPO"].rows[0][2:4] == ["75.00", "37.50"]
-    assert by_title["BiDexHD-PPO"].rows[1][2:] == [tables.NOT_RUN] * 6  # PPO never ran group B
+    assert [row[1] for row in by_title["BiDexHD-PPO"].rows] == ["(lift, utensil, shape)", "--"]  # PPO ran A only
     categories = {t.key: t for t in tables.category_tables(evals)}
     dagger = rows_by_name(categories["category-bidexhd-ippo-dagger-eps0.1"])
     assert dagger["lift (2)"][:2] == ["50.00", "25.00"] and dagger["Average"] == dagger["lift (2)"]
-    assert rows_by_name(categories["category-bidexhd-ppo-dagger-eps0.1"]) == {"Average": [tables.NOT_RUN] * 6}
+    assert "category-bidexhd-ppo-dagger-eps0.1" not in categories  # not run: no table
     epsilon = rows_by_name(tables.epsilon_table(evals))
-    assert epsilon["Train r1 (%)"] == ["25.00", "37.50", "50.00"]
-    k = rows_by_name(tables.k_table(evals))
-    assert k["Train r1 (%)"] == ["20.00", tables.NOT_RUN, tables.NOT_RUN, "50.00"]
-    assert k["Test New r1 (%)"] == ["--", tables.NOT_RUN, tables.NOT_RUN, "30.00"]
+    assert epsilon["Train r1 (%)"][::2] == ["25.00", "37.50", "50.00"]
+    assert epsilon["Train r1 (%)"][1::2] == ["96.87", "98.27", "99.38"]  # the paper's Table 3 beside ours
+    k = tables.k_table(evals)
+    assert k.headers[1:] == ["K = 0", f"K = 0 ({paper_numbers.LABEL})", "K = 5", f"K = 5 ({paper_numbers.LABEL})"]
+    assert rows_by_name(k)["Train r1 (%)"] == ["20.00", "98.01", "50.00", "99.38"]
+    assert rows_by_name(k)["Test New r1 (%)"] == ["--", "93.96", "30.00", "94.79"]
 
 
 def test_report_files_reference_only_what_exists(runs, tmp_path):
@@ -73,7 +84,9 @@ def test_report_files_reference_only_what_exists(runs, tmp_path):
                                                                   show_progress=False))
     markdown, html = files.markdown.read_text(), files.html.read_text()
     document = files.document
-    assert len(document.tables) == 1 + 1 + 5 + 5 + 2  # runs, Table 1, 5 sub-task, 5 category, ε and K
+    assert document.sections[0].title == "Results" and document.tables[0].key == "table1"  # results first
+    # Table 1, 2 sub-task, 4 category (BC; IPPO+DAgger at 3 ε), ε and K, per task, runs
+    assert len(document.tables) == 1 + 2 + 4 + 2 + 1 + 1
     for table in document.tables:
         assert f"**{table.title}**" in markdown and f'data-key="{table.key}"' in html
     links = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", markdown)
@@ -85,7 +98,9 @@ def test_report_files_reference_only_what_exists(runs, tmp_path):
     assert len(embedded) == len(links)
     assert all(base64.b64decode(data)[:4] == b"\x89PNG" for data in embedded)
     assert "Budget: fixtures." in markdown and "http" not in html  # self-contained: nothing to fetch
-    assert markdown.count(tables.NOT_RUN) >= 6 * 4
+    assert f"| {NOT_RUN} |" not in markdown  # what did not run is one line, not cells
+    not_run = markdown.split("Not run (no evaluation given, so not shown): ")[1].split("\n")[0]
+    assert "BiDexHD-PPO+DAgger" in not_run and "K = 1 (K table)" in not_run and "BiDexHD-IPPO," not in not_run
     listed = markdown.split("Evaluations that no table below takes")[1].split("\n")[0]
     assert "mappo-a" in listed and "student-k0" not in listed  # K = 0 is in the K table
 

@@ -55,8 +55,10 @@ def test_tables_and_images_render_in_headless_chromium(tmp_path):
 
     dom = rendered_dom(files.html)
     images, tables = len(files.document.images), len(files.document.tables)
-    assert images == 3 and tables == 14
+    # Table 1, IPPO per sub-task, the student per category at 3 ε, ε and K tables, per task, runs
+    assert images == 3 and tables == 9
     assert body_attribute(dom, "data-images-decoded") == images
     assert body_attribute(dom, "data-images-broken") == 0
     assert body_attribute(dom, "data-tables-visible") == tables
-    assert dom.count("<table") == tables and "BiDexHD-IPPO+DAgger" in dom and "not run" in dom
+    assert dom.count("<table") == tables and "BiDexHD-IPPO+DAgger" in dom and "Not run (no evaluation given" in dom
+    assert "paper, TACO, 141 tasks" in dom

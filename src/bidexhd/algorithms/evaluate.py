@@ -18,7 +18,8 @@ JSON schema (`schema_version` 1):
      "splits": {"train" | "test_comb" | "test_new":
                   {"empty": bool, "num_tasks": int,
                    "tasks": [{"task_id": str, "triplet": [..], "group": [..], "episodes": int,
-                              "r1@0.05": float, "r2@0.05": ...}],
+                              "r1@0.05": float, "r2@0.05": ...,
+                              "episodes_values": {"r1@0.05": [float, ...], ...}}],   # one value per episode
                    "mean": {"r1@0.05": float, ...} | null,           # null when the split is empty
                    "note": str}},                                    # only when empty
      "unseen": {"splits": [...], "mean": {...}} | null}              # mean of the non-empty test splits' means
@@ -98,7 +99,10 @@ def evaluate_splits(tasks_by_split: dict[str, list[Task]], run_split: Callable[[
             continue
         per_env = run_split(tasks)
         rows = [{"task_id": t.task_id, "triplet": list(t.triplet), "group": list(t.group), "episodes": episodes,
-                 **{k: float(v[j::len(tasks)].mean()) for k, v in per_env.items()}} for j, t in enumerate(tasks)]
+                 **{k: float(v[j::len(tasks)].mean()) for k, v in per_env.items()},
+                 # per episode (rounded to 1e-6) for intervals; files written before this key lack it
+                 "episodes_values": {k: [round(float(x), 6) for x in v[j::len(tasks)].tolist()]
+                                     for k, v in per_env.items()}} for j, t in enumerate(tasks)]
         splits[split] = {"empty": False, "num_tasks": len(tasks), "tasks": rows,
                          "mean": {k: sum(r[k] for r in rows) / len(rows) for k in keys}}
     tests = [s for s in ("test_comb", "test_new") if not splits[s]["empty"]]

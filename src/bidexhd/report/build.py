@@ -1,5 +1,7 @@
 """Assemble a report from run directories: tables, learning curves, rollouts; write report.md and report.html.
 
+Order: results first (Table 1's rows that ran beside the paper's numbers, the baselines, one line naming what was
+not run), then the appendix tables, the per-task table, learning curves, rollouts and the runs table.
 Layout of the report folder: report.md (links figures/*.png and media/*.gif), report.html (the same, with
 every image embedded, so it is one self-contained file), figures/, media/.
 """
@@ -10,12 +12,17 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from bidexhd.report import tables
+from bidexhd.report import rows, tables
+from bidexhd.report.cells import SPLIT_NAMES, missing_intervals
+from bidexhd.report.consistency import TaskSetInfo, check_comparable, shared_taskset
 from bidexhd.report.curves import plot_curves
-from bidexhd.report.document import Document, Image, Section
+from bidexhd.report.document import Document, Image, Section, Table
+from bidexhd.report.headline import baseline_table, headline_table
+from bidexhd.report.hold import hold_flag_table
 from bidexhd.report.html import to_html
 from bidexhd.report.markdown import to_markdown
-from bidexhd.report.runs import Run, load_runs
+from bidexhd.report.per_task import per_task_table
+from bidexhd.report.runs import EVALUATION_FILE, Evaluation, ReportInputError, Run, load_runs
 from bidexhd.utils.progress import progress
 
 
@@ -39,14 +46,22 @@ class ReportFiles:
 
 
 def build_report(paths: Sequence[str | Path], out_dir: str | Path, options: ReportOptions | None = None) -> ReportFiles:
+    """Raises ReportInputError on a run directory without evaluation.json and on evaluations that differ in
+    task set, ε set or benchmark version (before writing anything)."""
     options = options or ReportOptions()
     out_dir = Path(out_dir)
     runs = load_runs(list(paths))
-    evals = tables.evaluations(runs)
+    missing = [r.path.as_posix() for r in runs if r.evaluation is None]
+    if missing:
+        raise ReportInputError(f"no {EVALUATION_FILE} in {', '.join(missing)} (run `bidexhd evaluate --checkpoint "
+                               "RUN_DIR` first)")
+    evals = rows.evaluations(runs)
+    check_comparable(evals)
+    taskset = shared_taskset(evals)
     document = Document(options.title, out_dir)
-    steps = [("summary", lambda: _summary(runs, options)), ("tables", lambda: _tables(evals)),
-             ("learning curves", lambda: _curves(runs, out_dir)),
-             ("rollouts", lambda: _rollouts(runs, out_dir, options.rollouts))]
+    steps = [("results", lambda: _results(evals, taskset, options)), ("tables", lambda: _tables(evals)),
+             ("per task", lambda: _per_task(evals, taskset)), ("learning curves", lambda: _curves(runs, out_dir)),
+             ("rollouts", lambda: _rollouts(runs, out_dir, options.rollouts)), ("runs", lambda: _runs(runs))]
     for _, make in progress(steps, "report", options.show_progress):
         document.sections += make()
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -56,34 +71,42 @@ def build_report(paths: Sequence[str | Path], out_dir: str | Path, options: Repo
     return ReportFiles(markdown, html, document)
 
 
-def _summary(runs: list[Run], options: ReportOptions) -> list[Section]:
+def _results(evals: list[Evaluation], taskset: TaskSetInfo | None, options: ReportOptions) -> list[Section]:
     paragraphs = [options.budget] if options.budget else []
-    paragraphs.append("Numbers are what these runs reached; rows and columns without a run say so and are never "
-                      "filled in. r1: stage-1 success rate; r2: stage-2 tracking rate (paper §5.1).")
-    others = tables.unmatched(tables.evaluations(runs))
+    paragraphs.append("Numbers are what these runs reached. r1: stage-1 success rate; r2: stage-2 tracking rate "
+                      "(paper §5.1).")
+    skipped = [*rows.not_run(evals, (*rows.TABLE1_ROWS, *rows.BASELINE_ROWS)),
+               *(f"{name} (K table)" for name in rows.not_run(evals, rows.K_ROWS))]
+    if skipped:
+        paragraphs.append("Not run (no evaluation given, so not shown): " + ", ".join(skipped) + ".")
+    no_values = missing_intervals(evals)
+    if no_values:
+        paragraphs.append("No interval in the cells of " + ", ".join(e.path.as_posix() for e in no_values)
+                          + ": written before evaluations stored per-episode values (evaluate again for intervals).")
+    others = rows.unmatched(evals)
     if others:
         paragraphs.append("Evaluations that no table below takes (listed in the runs table only): "
                           + ", ".join(e.path.as_posix() for e in others) + ".")
-    missing = [r.name for r in runs if r.evaluation is None]
-    if missing:
-        paragraphs.append("Runs without an evaluation.json (learning curves only; run `bidexhd evaluate "
-                          "--checkpoint RUN_DIR`): " + ", ".join(missing) + ".")
-    rows = [[r.name, r.policy, _variant(r), _scope(r), _number(r.evaluation.iteration if r.evaluation else None),
-             _number(r.env_steps if r.env_steps is not None else (r.evaluation.env_steps if r.evaluation else None)),
-             f"{r.wall_s / 60:.1f}" if r.wall_s is not None else "--",
-             str(r.config.get(r.policy, {}).get("num_envs", "--")),
-             str(r.evaluation.episodes_per_task) if r.evaluation else "not evaluated"] for r in runs]
-    table = tables.Table("runs", "Runs in this report", "Iteration and env steps of the evaluated checkpoint "
-                         "(env steps summed over envs); wall-clock from the run's metrics.csv.",
-                         ["Run", "Policy", "Variant", "Group / category", "Iteration", "Env steps", "Wall (min)",
-                          "Envs", "Eval episodes / task"], rows)
-    return [Section("Summary", paragraphs, [table])]
+    found = [headline_table(evals, taskset), baseline_table(evals, taskset)]
+    return [Section("Results", paragraphs, [t for t in found if t])]
+
+
+def _runs(runs: list[Run]) -> list[Section]:
+    table_rows = [[r.name, r.policy, _variant(r), _scope(r), _number(r.evaluation.iteration),
+                   _number(r.env_steps if r.env_steps is not None else r.evaluation.env_steps),
+                   f"{r.wall_s / 60:.1f}" if r.wall_s is not None else "--",
+                   str(r.config.get(r.policy, {}).get("num_envs", "--")),
+                   "--" if r.evaluation.seed is None else str(r.evaluation.seed),
+                   str(r.evaluation.episodes_per_task)] for r in runs if r.evaluation]
+    table = Table("runs", "Runs in this report", "Iteration and env steps of the evaluated checkpoint "
+                  "(env steps summed over envs); wall-clock from the run's metrics.csv; seed from its config.json.",
+                  ["Run", "Policy", "Variant", "Group / category", "Iteration", "Env steps", "Wall (min)",
+                   "Envs", "Seed", "Eval episodes / task"], table_rows)
+    return [Section("Runs in this report", [], [table])]
 
 
 def _variant(run: Run) -> str:
     e = run.evaluation
-    if e is None:
-        return "--"
     if e.policy == "teacher":
         return f"{e.algo} / {e.ablation}"
     if e.policy == "baseline":
@@ -93,8 +116,6 @@ def _variant(run: Run) -> str:
 
 def _scope(run: Run) -> str:
     e = run.evaluation
-    if e is None:
-        return "--"
     if e.policy == "teacher" or (e.policy == "baseline" and len(e.groups) == 1):
         return f"({', '.join(e.groups[0])})"
     return f"{len(e.groups)} group(s)" if e.policy == "baseline" else f"{e.category}: {len(e.groups)} group(s)"
@@ -104,14 +125,19 @@ def _number(value: int | None) -> str:
     return "--" if value is None else f"{value:,}"
 
 
-def _tables(evals: list) -> list[Section]:
-    flagged = tables.hold_flag_table(evals)  # None without a hold-still baseline
-    subtasks = "Teachers and baselines" if tables.given_baselines(evals) else "Teachers"
-    return [Section("Table 1", [], [tables.table1(evals)]),
-            Section(f"{subtasks} per sub-task (appendix C.1)", [],
-                    [*tables.subtask_tables(evals), *([flagged] if flagged else [])]),
-            Section("Students per category (appendix C.2)", [], tables.category_tables(evals)),
-            Section("ε sensitivity and K future steps", [], [tables.epsilon_table(evals), tables.k_table(evals)])]
+def _tables(evals: list[Evaluation]) -> list[Section]:
+    """The appendix tables of the rows that ran; sections without a table are left out."""
+    flagged = hold_flag_table(evals)  # None without a hold-still baseline
+    sections = [Section("Per sub-task (appendix C.1)", [], [*tables.subtask_tables(evals), *filter(None, [flagged])]),
+                Section("Students per category (appendix C.2)", [], tables.category_tables(evals)),
+                Section("ε sensitivity and K future steps", [],
+                        [t for t in (tables.epsilon_table(evals), tables.k_table(evals)) if t])]
+    return [s for s in sections if s.tables]
+
+
+def _per_task(evals: list[Evaluation], taskset: TaskSetInfo | None) -> list[Section]:
+    table = per_task_table(evals, taskset)
+    return [Section("Per task", [], [table])] if table else []
 
 
 def _curves(runs: list[Run], out_dir: Path) -> list[Section]:
@@ -121,8 +147,7 @@ def _curves(runs: list[Run], out_dir: Path) -> list[Section]:
         if not run.metrics.get("env_steps"):
             continue
         e = run.evaluation
-        scope = (f"teachers ({', '.join(e.groups[0])})" if e and e.policy == "teacher" else
-                 f"students and BC, {e.category}" if e else f"{run.policy} runs without evaluation")
+        scope = f"teachers ({', '.join(e.groups[0])})" if e.policy == "teacher" else f"students and BC, {e.category}"
         by_figure.setdefault(scope, []).append(run)
     images = []
     for index, (scope, members) in enumerate(sorted(by_figure.items())):
@@ -136,9 +161,9 @@ def _rollouts(runs: list[Run], out_dir: Path, count: int) -> list[Section]:
     if count <= 0:
         return []
     # BiDexHD-IPPO first: the paper's teacher
-    specs = sorted(tables.TEACHER_ROWS, key=lambda spec: spec.name != "BiDexHD-IPPO")
+    specs = sorted(rows.TEACHER_ROWS, key=lambda spec: spec.name != "BiDexHD-IPPO")
     candidates = [r for spec in specs for r in runs
-                  if r.evaluation and spec.matches(r.evaluation) and (r.path / "checkpoints").is_dir()]
+                  if spec.matches(r.evaluation) and (r.path / "checkpoints").is_dir()]
     if not candidates:
         return [Section("Rollouts", ["No teacher run directory with checkpoints was given: nothing to render."])]
     from bidexhd.report.media import teacher_rollouts
@@ -149,7 +174,7 @@ def _rollouts(runs: list[Run], out_dir: Path, count: int) -> list[Section]:
     except Exception as error:  # rendering needs EGL; the report is still useful without videos, so say why
         print(f"warning: rollouts not rendered: {error}")
         return [Section("Rollouts", [f"Rollouts of {run.name} could not be rendered: {error}"])]
-    images = [Image(r.path, f"{run.name} on {r.task_id} ({tables.SPLIT_NAMES[r.split]}), mean actions, "
+    images = [Image(r.path, f"{run.name} on {r.task_id} ({SPLIT_NAMES[r.split]}), mean actions, "
                             f"{r.steps} control steps; this episode: "
                             + (", ".join(f"{k} = {v:.2f}" for k, v in r.metrics.items() if k.endswith("@0.1"))
                                or "not finished within the rendered steps")) for r in rollouts]

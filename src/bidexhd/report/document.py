@@ -5,7 +5,16 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from bidexhd.report.tables import Table
+
+@dataclass
+class Table:
+    key: str
+    """Anchor / file stem, e.g. "table1"."""
+    title: str
+    caption: str
+    """What every cell averages."""
+    headers: list[str]
+    rows: list[list[str]]
 
 
 @dataclass(frozen=True)

@@ -10,8 +10,8 @@ from __future__ import annotations
 import base64
 from html import escape
 
-from bidexhd.report.document import Document, Image
-from bidexhd.report.tables import NO_TASKS, NOT_RUN, Table
+from bidexhd.report.cells import NO_TASKS, NOT_RUN
+from bidexhd.report.document import Document, Image, Table
 
 MIME = {".png": "image/png", ".gif": "image/gif"}
 STYLE = """
@@ -54,8 +54,9 @@ def _cell(value: str, column: int) -> str:
 
 
 def _numeric(value: str) -> bool:
+    """A number, or a cell that starts with one ("62.50 ± 4.10 [55.0, 70.0]", "16 ep × 7 tasks")."""
     try:
-        float(value.replace(",", ""))
+        float(value.split(" ")[0].replace(",", ""))
     except ValueError:
         return False
     return True

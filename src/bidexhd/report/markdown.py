@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-from bidexhd.report.document import Document
-from bidexhd.report.tables import Table
+from bidexhd.report.document import Document, Table
 
 
 def table_markdown(table: Table) -> str:

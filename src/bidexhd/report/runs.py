@@ -2,12 +2,14 @@
 
 A report input is a run directory (its `config.json`, `metrics.csv` and, once `bidexhd evaluate` has run,
 `evaluation.json`) or an evaluation JSON file on its own. Malformed files raise `ReportInputError` naming
-the file and the field.
+the file and the field. Evaluations written before per-episode values were stored (`episodes_values`) still load;
+their tasks have no `values`, so the report shows their cells without an interval.
 """
 
 from __future__ import annotations
 
 import csv
+import dataclasses
 import json
 import math
 from dataclasses import dataclass, field
@@ -32,6 +34,9 @@ class TaskResult:
     group: Group
     metrics: dict[str, float]
     """{"r1@0.1": share of episodes, ...}: the evaluation's per-task means."""
+    episodes: int
+    values: dict[str, tuple[float, ...]] = field(default_factory=dict)
+    """{"r1@0.1": one value per episode, ...}; {} in files written before they were stored."""
 
 
 @dataclass(frozen=True)
@@ -55,6 +60,11 @@ class Evaluation:
     episodes_per_task: int
     splits: dict[str, list[TaskResult]]
     """{split: per-task results}; an empty list where the evaluated groups have no task of that split."""
+    taskset: str | None = None
+    """The "taskset" field: the task set file the evaluation ran on (None in files without it)."""
+    action_mode: str | None = None
+    seed: int | None = None
+    """The training seed, from the run directory's config.json (None for an evaluation file on its own)."""
 
     def tasks(self, split: str, group: Group) -> list[TaskResult]:
         return [t for t in self.splits[split] if t.group == group]
@@ -102,6 +112,9 @@ def load_run(path: str | Path) -> Run:
     if not config and evaluation is None and not metrics:
         raise ReportInputError(f"{path}: neither config.json, metrics.csv nor {EVALUATION_FILE} (not a run directory)")
     policy = evaluation.policy if evaluation else next((p for p in POLICIES if p in config), "teacher")
+    seed = config.get(policy, {}).get("seed") if isinstance(config.get(policy), dict) else None
+    if evaluation is not None and isinstance(seed, int):
+        evaluation = dataclasses.replace(evaluation, seed=seed)
     return Run(path, path.name, policy, config, metrics, evaluation)
 
 
@@ -135,14 +148,16 @@ def read_evaluation(path: Path) -> Evaluation:
     splits = {}
     for split in SPLITS:
         rows = split_entries(split, dict).get("tasks", [])
-        splits[split] = [_task(row, path, f"splits.{split}.tasks[{i}]", groups) for i, row in enumerate(rows)]
+        episodes = int(data.get("episodes_per_task", 0))
+        splits[split] = [_task(row, path, f"splits.{split}.tasks[{i}]", groups, episodes)
+                         for i, row in enumerate(rows)]
     return Evaluation(
         path=path, policy=policy, algo=get("algo", str), ablation=data.get("ablation", "none"),
         teacher_algo=data.get("teacher_algo"), k_future=data.get("k_future"),
         category=data.get("category", groups[0][0] if groups else None), groups=groups,
         thresholds=tuple(float(t) for t in get("thresholds", list)), iteration=int(data.get("iteration", 0)),
         env_steps=int(data.get("env_steps", 0)), episodes_per_task=int(data.get("episodes_per_task", 0)),
-        splits=splits)
+        splits=splits, taskset=data.get("taskset"), action_mode=data.get("action_mode"))
 
 
 class _Fields:
@@ -161,7 +176,7 @@ class _Fields:
         return value
 
 
-def _task(row: Any, path: Path, name: str, groups: tuple[Group, ...]) -> TaskResult:
+def _task(row: Any, path: Path, name: str, groups: tuple[Group, ...], episodes: int) -> TaskResult:
     get = _Fields(row, path, name)
     group = _group(row["group"], path, f"{name}.group") if isinstance(row, dict) and "group" in row else None
     if group is None:
@@ -171,7 +186,18 @@ def _task(row: Any, path: Path, name: str, groups: tuple[Group, ...]) -> TaskRes
     metrics = {k: float(v) for k, v in row.items() if "@" in k and isinstance(v, int | float)}
     if not metrics:
         raise ReportInputError(f"{path}: field '{name}' has no r1@/r2@ metrics")
-    return TaskResult(get("task_id", str), group, metrics)
+    values = _episode_values(row.get("episodes_values", {}), path, f"{name}.episodes_values")
+    return TaskResult(get("task_id", str), group, metrics, int(row.get("episodes", episodes)), values)
+
+
+def _episode_values(value: Any, path: Path, name: str) -> dict[str, tuple[float, ...]]:
+    if not isinstance(value, dict):
+        raise ReportInputError(f"{path}: field '{name}' should be {{metric: [value per episode]}}, not {value!r}")
+    for key, per_episode in value.items():
+        if (not isinstance(per_episode, list) or not per_episode
+                or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in per_episode)):
+            raise ReportInputError(f"{path}: field '{name}.{key}' should be a non-empty list of numbers")
+    return {key: tuple(float(v) for v in per_episode) for key, per_episode in value.items()}
 
 
 def _group(value: Any, path: Path, name: str) -> Group:

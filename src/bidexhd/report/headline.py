@@ -1,0 +1,56 @@
+"""The report's first tables: Table 1's rows that ran beside the paper's published numbers, then the baselines."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+from bidexhd.report import paper_numbers as paper
+from bidexhd.report.cells import CELL_NOTE, DEFAULT_EPSILON, HEADERS, NO_TASKS, metric_cells
+from bidexhd.report.consistency import TaskSetInfo
+from bidexhd.report.document import Table
+from bidexhd.report.rows import BASELINE_ROWS, PAPER_K, TABLE1_ROWS, RowSpec, ran, select
+from bidexhd.report.runs import Evaluation
+from bidexhd.tasks.taskset import SPLITS
+
+AVERAGING = ("Each cell: mean over the row's sub-task groups that have tasks in that split of the group's mean over "
+             "its tasks (each task: its evaluation episodes).")
+
+
+def ours_label(evals: Sequence[Evaluation], taskset: TaskSetInfo | None) -> str:
+    tasks = len({t.task_id for e in evals for split in SPLITS for t in e.splits[split]})
+    return f"ours: {taskset.label if taskset else 'task set not named'}, {tasks} task{'s' if tasks != 1 else ''}"
+
+
+def _rows(evals: Sequence[Evaluation], specs: Sequence[RowSpec], taskset: TaskSetInfo | None,
+          epsilon: float) -> list[list[str]]:
+    rows = []
+    for spec in ran(evals, specs):
+        chosen = select(evals, spec)
+        rows.append([spec.name, ours_label(chosen, taskset), *metric_cells(chosen, epsilon)])
+        if spec.name in paper.TABLE1 and epsilon == DEFAULT_EPSILON:
+            rows.append([spec.name, paper.LABEL, *paper.cells(paper.TABLE1[spec.name])])
+    return rows
+
+
+def headline_table(evals: Sequence[Evaluation], taskset: TaskSetInfo | None,
+                   epsilon: float = DEFAULT_EPSILON) -> Table | None:
+    """Our Table 1 rows that ran, each followed by the paper's row; None if none ran."""
+    return _table(_rows(evals, TABLE1_ROWS, taskset, epsilon), "table1",
+                  f"Table 1: r1 / r2 per split, ε_succ = ε_track = {epsilon:g}, ours beside the paper",
+                  f"{AVERAGING} +DAgger rows: students with K = {PAPER_K}. Rows labelled '{paper.LABEL}' are the "
+                  f"paper's published numbers ({paper.TABLE1_SOURCE}; its task counts per split from "
+                  f"{paper.TASKS_SOURCE}), on another benchmark and budget than ours. '{NO_TASKS}': no task of that "
+                  "split.")
+
+
+def baseline_table(evals: Sequence[Evaluation], taskset: TaskSetInfo | None,
+                   epsilon: float = DEFAULT_EPSILON) -> Table | None:
+    """The hold-still and replay baselines that were given; None if neither was."""
+    return _table(_rows(evals, BASELINE_ROWS, taskset, epsilon), "baselines",
+                  f"Baselines that learn nothing, ε = {epsilon:g}",
+                  "Hold-still: zero delta actions; replay: zero residual actions on the retargeted human motion. "
+                  f"What r1 / r2 the tasks give away for free. {AVERAGING}")
+
+
+def _table(rows: list[list[str]], key: str, title: str, caption: str) -> Table | None:
+    return Table(key, title, f"{caption} {CELL_NOTE}", ["Method", "Source", *HEADERS], rows) if rows else None
