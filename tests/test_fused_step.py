@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 
+import numpy as np
 import pytest
 import torch
 
@@ -21,8 +22,9 @@ def taskset() -> TaskSet:
 
 
 def loose_config(**reward_changes) -> EnvConfig:
-    """Wide thresholds and short episodes, so stage switches, tracking hits and resets all happen in 150 steps."""
-    config = EnvConfig(episode_length=45, u=3, thresholds=(0.05, 0.3, 0.6), seed=4)
+    """Wide thresholds and short episodes, so stage switches, tracking hits and resets all happen in 150 steps;
+    the metric thresholds include ε_succ, one stricter and one looser (their own stage clocks)."""
+    config = EnvConfig(episode_length=45, u=3, thresholds=(0.05, 0.1, 0.3, 0.45, 0.6), seed=4)
     config.reward = dataclasses.replace(config.reward, eps_succ=0.45, **reward_changes)
     return config
 
@@ -36,9 +38,11 @@ def assert_same_rollout(config: EnvConfig, num_envs: int = 5, steps: int = 150) 
     for side in ("left", "right"):
         torch.testing.assert_close(first[0][side], first[1][side], atol=2e-5, rtol=1e-5)
     generator = torch.Generator().manual_seed(0)
-    seen = {"stage2": 0, "episodes": 0, "hits": 0, "lifts": 0}
+    seen = {"stage2": 0, "episodes": 0, "hits": 0, "lifts": 0, "own_clocks": 0}
+    succ = config.thresholds.index(config.reward.eps_succ)
     for step in range(steps):
         actions = {s: torch.rand(num_envs, 22, generator=generator) * 2 - 1 for s in ("left", "right")}
+        pull_objects(envs, [1, 2][: num_envs - 1])
         fused, reference = (env.step(actions) for env in envs)
         for side in ("left", "right"):
             for out in range(3):  # observations, rewards, terminated
@@ -55,8 +59,13 @@ def assert_same_rollout(config: EnvConfig, num_envs: int = 5, steps: int = 150) 
         a, b = envs[0].stages, envs[1].stages
         for name in ("consecutive", "step", "reach_step", "stage2"):
             assert torch.equal(getattr(a, name), getattr(b, name)), (step, name)
-        for name in ("run", "r1", "hits", "pending", "index"):
+        for name in ("run", "r1", "elapsed", "hits", "pending", "index"):
             assert torch.equal(getattr(envs[0].metrics, name), getattr(envs[1].metrics, name)), (step, name)
+        if config.reward.use_stage1:
+            for env in envs:  # the ε_succ threshold's clock is the env's own
+                assert_clock_is_the_env_clock(env, succ, step)
+        clocks = envs[1].metrics.elapsed
+        seen["own_clocks"] += int(((clocks >= 0) & (clocks != clocks[succ])).any(0).sum())
         quantities = [env.quantities() for env in envs]
         for key, value in quantities[1].items():
             torch.testing.assert_close(quantities[0][key], value, atol=2e-5, rtol=1e-5)
@@ -68,10 +77,30 @@ def assert_same_rollout(config: EnvConfig, num_envs: int = 5, steps: int = 150) 
     return seen
 
 
+def pull_objects(envs: list[BimanualEnv], pulled: list[int], rate: float = 0.12) -> None:
+    """Move the objects of envs `pulled` a share of the way to x̂_0 and stop them, the same in every env: random
+    actions barely move them, and the metrics' stricter thresholds then meet their holds later than ε_succ."""
+    n, ids = envs[0].num_envs, np.asarray(pulled)
+    shift = rate * (envs[1].task_data.reference_pos - envs[1].quantities()["obj_pos"]).numpy()
+    for env in envs:
+        for side_index, side in enumerate(("left", "right")):
+            index = getattr(env.scene, side)
+            env.physics.qpos[ids, index.object_qpos_adr : index.object_qpos_adr + 3] += shift[side_index * n + ids]
+            env.physics.qvel[ids, index.object_dof_adr : index.object_dof_adr + 6] = 0.0
+
+
+def assert_clock_is_the_env_clock(env: BimanualEnv, k: int, step: int) -> None:
+    st, me = env.stages, env.metrics
+    assert torch.equal(me.r1[k], st.stage2), step
+    assert torch.equal(me.elapsed[k], torch.where(st.stage2, st.step - st.reach_step, -1)), step
+    index = st.tracking_index(env.task_data.track_length)
+    assert torch.equal(torch.where(st.stage2, me.index[k], -1), torch.where(st.stage2, index, -1)), step
+
+
 def test_the_fused_step_matches_the_torch_step_through_stages_metrics_and_resets():
     seen = assert_same_rollout(loose_config())
-    # the comparison covered the paths that matter, not just stage 1
-    assert seen["stage2"] > 50 and seen["episodes"] >= 10 and seen["hits"] > 0
+    # the comparison covered the paths that matter, not just stage 1, and thresholds on clocks of their own
+    assert seen["stage2"] > 50 and seen["episodes"] >= 10 and seen["hits"] > 0 and seen["own_clocks"] > 20
 
 
 @pytest.mark.parametrize("changes", [

@@ -249,6 +249,7 @@ class BimanualEnv:
         self.prev_action[rows] = 0.0
         self.targets[ids.cpu()] = torch.as_tensor(qpos[:, self._qpos_index.cpu().numpy()], dtype=torch.float32)
         self.stages.reset(ids)
+        self.metrics.reset(ids)  # no-op after `finish`; restart_from and reset need it
         self.residual[env_ids] = 0.0
         if frames is not None and frames.any():
             start = torch.as_tensor(frames, dtype=torch.long, device=self.device)
@@ -312,8 +313,9 @@ class BimanualEnv:
             object_pos=q["obj_pos"], object_quat=q["obj_quat"], reference_pos=data.reference_pos,
             reference_quat=data.reference_quat, initial_pos=self.initial_obj_pos, track_target=track_target,
             stage2=self._stage2_rows(), geometric_centre=q["centre"])
-        self.metrics.update(reference_distance[:n], reference_distance[n:], self.stages.stage2, index[:n],
-                            terms["d_track"][:n], terms["d_track"][n:], data.track_length)
+        # every threshold on its own stage clock (metrics.py), not the env's
+        self.metrics.update(reference_distance[:n], reference_distance[n:], q["obj_pos"], data.track_pos,
+                            data.track_length, data.tracking_frequency)
         return terms
 
     def _fell(self) -> Tensor:

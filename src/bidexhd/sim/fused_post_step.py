@@ -34,8 +34,8 @@ class FusedPostStep:
         st, me = env.stages, env.metrics
         self.stages = kernel.StageArrays(st.consecutive.numpy(), st.step.numpy(), st.reach_step.numpy(),
                                          st.stage2.numpy())
-        self.metrics = kernel.MetricArrays(me._eps.numpy().ravel(), me.run.numpy(), me.r1.numpy(), me.hits.numpy(),
-                                           me.pending.numpy(), me.index.numpy(), me.length.numpy())
+        self.metrics = kernel.MetricArrays(me._eps.numpy().ravel(), me.run.numpy(), me.r1.numpy(), me.elapsed.numpy(),
+                                           me.hits.numpy(), me.pending.numpy(), me.index.numpy(), me.length.numpy())
         if env.reference is not None:
             r = env.reference
             self.reference = kernel.ReferenceArrays(r.stage1.numpy(), r.stage1_length.numpy(), r.track.numpy(),

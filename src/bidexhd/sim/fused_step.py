@@ -111,10 +111,11 @@ class MetricArrays(NamedTuple):
 
     eps: np.ndarray  # (K,) float32
     run: np.ndarray  # (K, N) int64
-    r1: np.ndarray  # (K, N) bool
+    r1: np.ndarray  # (K, N) bool: also threshold k's stage 2
+    elapsed: np.ndarray  # (K, N) int64: steps since threshold k's hold was met, -1 before
     hits: np.ndarray  # (K, N) int64
     pending: np.ndarray  # (K, N) bool
-    index: np.ndarray  # (N,) int64
+    index: np.ndarray  # (K, N) int64
     length: np.ndarray  # (N,) int64
 
 
@@ -196,8 +197,7 @@ def _quat_angle(qa, qb) -> float:
 
 @numba.njit(cache=True)
 def _reward_row(p, q, row, task, d_ref, stage2, index, terms):
-    """The reward terms of one row (reward.side_reward), whose object is d_ref from its reference; returns
-    d_track."""
+    """The reward terms of one row (reward.side_reward), whose object is d_ref from its reference."""
     s = SENSOR_START
     cx, cy, cz = q[row, CENTRE_START], q[row, CENTRE_START + 1], q[row, CENTRE_START + 2]
     d_wrist = _distance(q[row, s + PALM], q[row, s + PALM + 1], q[row, s + PALM + 2], cx, cy, cz)
@@ -226,7 +226,6 @@ def _reward_row(p, q, row, task, d_ref, stage2, index, terms):
     t = terms[side]
     t[0, env], t[1, env], t[2, env] = r_appro, r_lift, r_bonus
     t[3, env], t[4, env], t[5, env] = r_align, r_track, r_align + p.w_4 * r_track
-    return d_track
 
 
 @numba.njit(cache=True)
@@ -304,7 +303,6 @@ def post_step(advance, state, sensors, p, lay, task, st, me, prev_action, out, b
     of envs whose episode ends now."""
     n, done = task.track_length.shape[0], 0
     d_ref = np.empty(2)
-    d_track = np.empty(2)
     for env in range(n):
         for side in range(2):
             row = side * n + env
@@ -329,7 +327,7 @@ def post_step(advance, state, sensors, p, lay, task, st, me, prev_action, out, b
         for side in range(2):
             row = side * n + env
             if advance:
-                d_track[side] = _reward_row(p, out.quantities, row, task, d_ref[side], stage2, index, out.terms)
+                _reward_row(p, out.quantities, row, task, d_ref[side], stage2, index, out.terms)
                 lost = lost or _lost(p, out.quantities, row)
             _observe_row(p, out.quantities, row, task, stage2, index, prev_action, out.observations)
         if p.residual:
@@ -340,25 +338,34 @@ def post_step(advance, state, sensors, p, lay, task, st, me, prev_action, out, b
             out.truncated[env, 0] = episode_step[env] >= episode_length[env] and not out.terminated[env, 0]
             if out.terminated[env, 0] or out.truncated[env, 0]:
                 done += 1
-            _advance_metrics(me, env, d_ref, d_track, stage2, index, task.track_length[env], p.u)
+            _advance_metrics(me, env, n, d_ref, out.quantities, task, p.u)
     return done
 
 
 @numba.njit(cache=True)
-def _advance_metrics(me, env, d_ref, d_track, stage2, index, length, u):
-    """EpisodeMetrics.update for one env and every threshold."""
-    moved_on = stage2 and me.index[env] >= 0 and index != me.index[env]
+def _advance_metrics(me, env, n, d_ref, q, task, u):
+    """EpisodeMetrics.update for one env and every threshold, each on its own stage clock: the objects'
+    positions in q (rows env, n + env) against the track at that threshold's index."""
+    length, f, o = task.track_length[env], task.frequency[env], SENSOR_START + OBJ_POS
     for k in range(me.eps.shape[0]):
         eps = me.eps[k]
         me.run[k, env] = me.run[k, env] + 1 if (d_ref[0] <= eps and d_ref[1] <= eps) else 0
         if me.run[k, env] >= u:
             me.r1[k, env] = True
-        if me.pending[k, env] and moved_on:
+        if not me.r1[k, env]:  # threshold k is still in its stage 1
+            continue
+        me.elapsed[k, env] += 1
+        index = max(min((me.elapsed[k, env] + f - 1) // f, length - 1), 0)
+        within = True
+        for side in range(2):
+            row = side * n + env
+            target = task.track_pos[row, index]
+            d_track = _distance(q[row, o], q[row, o + 1], q[row, o + 2], target[0], target[1], target[2])
+            within = within and d_track <= eps
+        if me.pending[k, env] and me.index[k, env] >= 0 and index != me.index[k, env]:
             me.hits[k, env] += 1
-        if stage2:
-            me.pending[k, env] = d_track[0] <= eps and d_track[1] <= eps
-    if stage2:
-        me.index[env] = index
+        me.pending[k, env] = within
+        me.index[k, env] = index
     me.length[env] = length
 
 
