@@ -34,7 +34,11 @@ def test_the_paper_plan_has_every_table1_row_and_students_after_their_teachers(t
     assert (teacher["num_envs"], teacher["hidden_sizes"]) == (15000, (1024, 1024, 512, 512))
     assert lift.settings["num_envs"] == 5000 and lift.settings["num_points"] == 512
     report = stages[-1]
-    assert report.kind == "report" and report.settings["runs"] == [str(s.run_dir) for s in trained]
+    baselines = [s for s in stages if s.kind == "baseline"]
+    assert [s.settings["baseline"] for s in baselines] == ["hold", "replay"]
+    assert all(s.settings["group"] is None for s in baselines)  # several groups: every group of the task set
+    assert report.kind == "report" and report.settings["runs"] == (
+        [str(s.run_dir) for s in trained] + [str(s.run_dir / "evaluation.json") for s in baselines])
     assert PRESETS["cpu"].teacher_num_envs == 64 and "cpu" in preset("cpu").name
 
 
@@ -42,24 +46,25 @@ def test_run_plan_marks_stages_done_and_resumes_after_an_interruption(tmp_path, 
     config = replace(PRESETS["cpu"], groups=GROUPS[:1], teacher_rows=(("ippo", "none"),),
                      student_teacher_algos=("ippo",), k_values=(5,), bc=False)
     stages = build_plan(config, tmp_path)
-    assert [s.kind for s in stages] == ["teacher", "evaluate", "student", "evaluate", "report"]
+    assert [s.kind for s in stages] == ["teacher", "evaluate", "student", "evaluate", "baseline", "baseline",
+                                        "report"]
     calls, interrupt = [], {"student"}
 
     def runner(stage, show_progress):
         calls.append(stage.name)
         return stage.kind not in interrupt  # the student stage is "interrupted" on the first pass
 
-    runners = dict.fromkeys(("teacher", "student", "bc", "evaluate", "report"), runner)
+    runners = dict.fromkeys(("teacher", "student", "bc", "evaluate", "baseline", "report"), runner)
     assert run_plan(stages, tmp_path, runners, show_progress=False) is False
     assert calls == [s.name for s in stages[:3]]
-    assert [is_done(tmp_path, s) for s in stages] == [True, True, False, False, False]
+    assert [is_done(tmp_path, s) for s in stages] == [True, True, False, False, False, False, False]
     assert "interrupted in student/lift-ippo-k5" in capsys.readouterr().out
     calls.clear()
     interrupt.clear()
     assert run_plan(stages, tmp_path, runners, show_progress=False) is True
     assert calls == [s.name for s in stages[2:]]  # finished stages are not run again
     printed = capsys.readouterr().out
-    assert "[1/5] teacher/lift_utensil_shape-ippo-none: done already" in printed and "[5/5] report" in printed
+    assert "[1/7] teacher/lift_utensil_shape-ippo-none: done already" in printed and "[7/7] report" in printed
     marker = json.loads((tmp_path / "done" / "student__lift-ippo-k5.json").read_text())
     assert marker["stage"] == "student/lift-ippo-k5" and marker["wall_s"] >= 0
 
@@ -89,8 +94,8 @@ def test_tiny_quickstart_runs_the_whole_pipeline_and_resumes(tmp_path, capsys):
     assert main(["quickstart", "--budget", "tiny", "--out", str(out), "--no-progress"]) == 0
     printed = capsys.readouterr().out
     for index, stage in enumerate(["tasks", "validate", "teacher/", "evaluate/teacher/", "student/",
-                                   "evaluate/student/", "report"], start=1):
-        assert f"[{index}/7] {stage}" in printed
+                                   "evaluate/student/", "baseline/hold", "baseline/replay", "report"], start=1):
+        assert f"[{index}/9] {stage}" in printed
     html = out / "report" / "report.html"
     assert f"report: {html}" in printed and html.is_file()
     markdown = (out / "report" / "report.md").read_text()
@@ -102,4 +107,4 @@ def test_tiny_quickstart_runs_the_whole_pipeline_and_resumes(tmp_path, capsys):
     assert next(line for line in table1.splitlines() if line.startswith("| BC |")).count("not run") == 6
     assert 'src="data:image/gif;base64,' in html.read_text()
     assert main(["quickstart", "--budget", "tiny", "--out", str(out), "--no-progress"]) == 0
-    assert capsys.readouterr().out.count("done already") == 7
+    assert capsys.readouterr().out.count("done already") == 9

@@ -7,7 +7,7 @@ import json
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from bidexhd.sim.env_config import EnvConfig
+from bidexhd.sim.env_config import EnvConfig, apply_overrides
 
 ALGOS = ("ippo", "ppo", "mappo")
 ABLATIONS = {"none": {}, "no-stage1": {"use_stage1": False}, "no-gc": {"use_grasp_centre": False},
@@ -108,15 +108,7 @@ class TeacherConfig:
         config = EnvConfig(seed=self.seed)
         for name, value in ABLATIONS[self.ablation].items():
             setattr(config.reward, name, value)
-        for key, value in self.env_overrides.items():
-            *parents, name = key.split(".")
-            target = config
-            for parent in parents:
-                target = getattr(target, parent)
-            if not hasattr(target, name):
-                raise ValueError(f"env override '{key}': EnvConfig has no such field")
-            setattr(target, name, type(getattr(target, name))(value) if _is_scalar(getattr(target, name)) else value)
-        return config
+        return apply_overrides(config, self.env_overrides)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -128,11 +120,6 @@ class TeacherConfig:
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2)
-
-
-def _is_scalar(value: Any) -> bool:
-    # bool first: bool("False") is True, so booleans are parsed by parse_override instead of coerced here
-    return isinstance(value, int | float | str) and not isinstance(value, bool)
 
 
 def parse_override(text: str) -> tuple[str, Any]:

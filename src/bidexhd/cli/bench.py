@@ -23,6 +23,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     env.add_argument("--backend", choices=("cpu", "warp"), default="cpu",
                      help="cpu: mujoco.rollout threads; warp: MuJoCo Warp, all tasks in one batched model")
     env.add_argument("--device", default="cpu", help="torch (and Warp) device: cpu or cuda")
+    env.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
+                     help="EnvConfig override, dotted for nested fields (e.g. action_mode=residual); repeatable")
     env.add_argument("--json", action="store_true", help="print JSON")
     env.set_defaults(handler=bench_env_command)
 
@@ -30,13 +32,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def bench_env_command(args: argparse.Namespace) -> int:
     import torch
 
+    from bidexhd.algorithms.teacher_config import parse_override
     from bidexhd.sim.bench import bench_env
+    from bidexhd.sim.env_config import EnvConfig, apply_overrides
     from bidexhd.tasks.taskset import TaskSet
 
     torch.set_num_threads(args.torch_threads)
+    config = apply_overrides(EnvConfig(), dict(parse_override(text) for text in args.env))
 
     taskset = TaskSet.load(args.taskset)
-    results = [bench_env(taskset, n, args.nthread, args.steps, args.repeats, backend=args.backend,
+    results = [bench_env(taskset, n, args.nthread, args.steps, args.repeats, config=config, backend=args.backend,
                          device=args.device) for n in args.num_envs]
     if args.json:
         print_json({"backend": args.backend, "device": args.device, "results": [r.to_dict() for r in results]})

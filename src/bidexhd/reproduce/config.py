@@ -67,11 +67,14 @@ class ReproduceConfig:
     """EnvConfig overrides for every teacher (students inherit their teachers' env)."""
     rollouts: int = 3
     """Rollout GIFs in the report."""
+    baselines: tuple[str, ...] = ("hold", "replay")
+    """Policies that learn nothing, evaluated beside the rows on the same tasks (`bidexhd evaluate --baseline`):
+    hold (zero delta actions) and replay (zero residual actions: the retargeted human motion, open loop)."""
 
     def __post_init__(self) -> None:
         self.groups = tuple(tuple(g) for g in self.groups) if self.groups is not None else None
         self.teacher_rows = tuple(tuple(r) for r in self.teacher_rows)
-        for name in ("student_teacher_algos", "k_values", "teacher_net", "student_net"):
+        for name in ("student_teacher_algos", "k_values", "teacher_net", "student_net", "baselines"):
             setattr(self, name, tuple(getattr(self, name)))
         unknown = [a for a in self.student_teacher_algos if (a, "none") not in self.teacher_rows]
         if unknown:

@@ -18,7 +18,7 @@ from typing import Any
 
 from bidexhd.reproduce.config import Group, ReproduceConfig
 
-KINDS = ("teacher", "student", "bc", "evaluate", "report")
+KINDS = ("teacher", "student", "bc", "evaluate", "baseline", "report")
 
 
 @dataclass(frozen=True)
@@ -26,7 +26,7 @@ class Stage:
     name: str
     """Unique, path-like: "teacher/pour_vessel_vessel-ippo-none"."""
     kind: str
-    """teacher | student | bc | evaluate | report."""
+    """teacher | student | bc | evaluate | baseline | report."""
     run_dir: Path
     """Where the stage writes (a run directory, or the report folder)."""
     settings: dict[str, Any] = field(default_factory=dict)
@@ -79,7 +79,13 @@ def build_plan(config: ReproduceConfig, out: str | Path, groups: tuple[Group, ..
             stages.append(Stage(f"bc/{category}", "bc", run_dir, {
                 **student, "category": category, "groups": tuple(members), "env_overrides": config.env_overrides}))
             stages.append(_evaluation(f"bc/{category}", run_dir, config))
+    for baseline in config.baselines:
+        stages.append(Stage(f"baseline/{baseline}", "baseline", out / "baselines" / baseline, {
+            "baseline": baseline, "taskset": config.taskset, "group": groups[0] if len(groups) == 1 else None,
+            "episodes": config.eval_episodes, "nthread": config.nthread, "seed": config.seed,
+            "env_overrides": {k: v for k, v in config.env_overrides.items() if k != "action_mode"}}))
     runs = [str(s.run_dir) for s in stages if s.kind in ("teacher", "student", "bc")]
+    runs += [str(s.run_dir / "evaluation.json") for s in stages if s.kind == "baseline"]
     stages.append(Stage("report", "report", out / "report", {"runs": runs, "rollouts": config.rollouts,
                                                             "budget": budget_sentence(config, groups)}))
     return stages

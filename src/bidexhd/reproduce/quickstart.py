@@ -1,8 +1,9 @@
 """The quickstart: the whole pipeline on one sub-task group of the default benchmark, sized by a budget.
 
 Stages: build the task set from the GRAB motions, retarget and replay every task to mark infeasible ones,
-train an IPPO teacher on one group, distil a K = 5 student for that group's category restricted to that
-teacher, evaluate both, write the report. It is the reproduction plan (bidexhd.reproduce.plan) with two
+train an IPPO teacher on one group (demonstration-guided: residual actions around the retargeted human hands),
+distil a K = 5 student for that group's category restricted to that teacher, evaluate both and the hold-still and
+replay baselines on the same tasks, write the report. It is the reproduction plan (bidexhd.reproduce.plan) with two
 stages in front, so it resumes the same way.
 """
 
@@ -18,8 +19,11 @@ from bidexhd.reproduce.plan import Stage, build_plan
 @dataclass(frozen=True, kw_only=True)
 class QuickstartBudget:
     name: str
-    group: Group = ("lift", "utensil", "shape")
-    """The group taught and distilled: short reference clips (21–42 frames) and all three splits."""
+    group: Group = ("lift", "vessel", "figure")
+    """The group taught and distilled: every object starts outside ε = 0.1 m of its reference (holding still
+    meets no stage 1), tracked segments of 19–68 frames, Train and Test New tasks."""
+    action_mode: str = "residual"
+    """The teacher's EnvConfig.action_mode: residual (demonstration-guided, BENCHMARKS.md "Residual teachers")."""
     pairs: int | None = None
     """Build only the group, from its first `pairs` benchmark pairs (None: the whole benchmark, every group)."""
     teacher_iterations: int
@@ -59,7 +63,8 @@ def quickstart_config(budget: QuickstartBudget, taskset: str | Path) -> Reproduc
         student_net=budget.student_net, student_points=budget.student_points,
         student_checkpoint_interval=max(1, budget.student_iterations // 4), bc=False,
         eval_episodes=budget.eval_episodes, rollouts=budget.rollouts,
-        env_overrides={"episode_length": budget.episode_length} if budget.episode_length else {})
+        env_overrides={"action_mode": budget.action_mode,
+                       **({"episode_length": budget.episode_length} if budget.episode_length else {})})
 
 
 def quickstart_stages(budget: QuickstartBudget, out: str | Path, benchmark: str = "grab_default") -> list[Stage]:

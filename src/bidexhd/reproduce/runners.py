@@ -49,6 +49,19 @@ def evaluate_stage(stage: Stage, show_progress: bool) -> bool:
     return True
 
 
+def baseline_stage(stage: Stage, show_progress: bool) -> bool:
+    from bidexhd.algorithms.evaluate_baseline import evaluate_baseline
+    from bidexhd.sim.env_config import EnvConfig, apply_overrides
+
+    s = stage.settings
+    result = evaluate_baseline(s["baseline"], s["taskset"], group=s["group"], episodes=s["episodes"],
+                               nthread=s["nthread"], seed=s["seed"],
+                               env_config=apply_overrides(EnvConfig(), s["env_overrides"]),
+                               show_progress=show_progress)
+    write_json_atomic(stage.run_dir / "evaluation.json", result)
+    return True
+
+
 def report_stage(stage: Stage, show_progress: bool) -> bool:
     from bidexhd.report.build import ReportOptions, build_report
 
@@ -67,4 +80,4 @@ def write_json_atomic(path: Path, payload: object) -> Path:
 
 
 RUNNERS: dict[str, Runner] = {"teacher": train_teacher_stage, "student": train_student_stage, "bc": train_bc_stage,
-                              "evaluate": evaluate_stage, "report": report_stage}
+                              "evaluate": evaluate_stage, "baseline": baseline_stage, "report": report_stage}

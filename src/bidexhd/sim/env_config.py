@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import Any, Literal
 
 from bidexhd.sim.metrics import DEFAULT_THRESHOLDS
 from bidexhd.sim.reference_hands import ReferenceConfig
@@ -92,3 +93,20 @@ class EnvConfig:
         for name in ("hand_smoothing", "wrist_smoothing"):
             if not 0.0 < getattr(self, name) <= 1.0:
                 raise ValueError(f"EnvConfig.{name} must be in (0, 1], got {getattr(self, name)}")
+
+
+def apply_overrides(config: EnvConfig, overrides: Mapping[str, Any]) -> EnvConfig:
+    """Set EnvConfig fields in place, dotted for nested ones ({"episode_length": 200, "reward.gate": "or"});
+    scalars are coerced to the field's type, an unknown key is an error naming it."""
+    for key, value in overrides.items():
+        *parents, name = key.split(".")
+        target = config
+        for parent in parents:
+            target = getattr(target, parent, None)
+        if target is None or not hasattr(target, name):
+            raise ValueError(f"env override '{key}': EnvConfig has no such field")
+        current = getattr(target, name)
+        scalar = isinstance(current, int | float | str) and not isinstance(current, bool)
+        setattr(target, name, type(current)(value) if scalar else value)
+    config.__post_init__()
+    return config
