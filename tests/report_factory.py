@@ -33,12 +33,14 @@ def evaluation(policy: str, splits: dict[str, list[dict]], **fields) -> dict:
 
 
 def make_run(root: Path, name: str, payload: dict | None, *, config_key: str = "teacher", rows: int = 3,
-             seed: int | None = None) -> Path:
-    """A run directory with `rows` metrics.csv rows and, if `payload` is given, its evaluation.json."""
+             seed: int | None = None, env: dict | None = None) -> Path:
+    """A run directory with `rows` metrics.csv rows and, if `payload` is given, its evaluation.json; `env`: the
+    config.json's "env" section (none without it)."""
     run = root / name
     run.mkdir(parents=True)
     seeded = {"seed": seed} if seed is not None else {}
-    (run / "config.json").write_text(json.dumps({config_key: {"num_envs": 4, **seeded}}))
+    (run / "config.json").write_text(json.dumps({config_key: {"num_envs": 4, **seeded},
+                                                 **({"env": env} if env is not None else {})}))
     with (run / "metrics.csv").open("w", newline="") as f:
         writer = csv.DictWriter(f, ["iteration", "env_steps", "wall_s", "episodes", *KEYS, "mean_reward"])
         writer.writeheader()
@@ -62,11 +64,13 @@ def teacher(root: Path, name: str, group: tuple[str, str, str], values: dict[str
 
 
 def student(root: Path, name: str, values: dict[tuple[str, str, str], dict[str, list]], *,
-            policy: str = "student", teacher_algo: str = "ippo", k_future: int = 5) -> Path:
+            policy: str = "student", teacher_algo: str = "ippo", k_future: int = 5,
+            action_mode: str | None = None) -> Path:
+    """`action_mode` goes into config.json's "env" section only: student evaluation JSONs do not carry it."""
     splits = {s: [task_row(f"{name}/{'_'.join(g)}/{s}{i}", g, v) for g, per in values.items()
                   for i, v in enumerate(per.get(s, []))] for s in ("train", "test_comb", "test_new")}
     groups = [list(g) for g in values]
     extra = ({"teacher_algo": teacher_algo, "k_future": k_future, "algo": "dagger"} if policy == "student"
              else {"algo": "bc"})
     return make_run(root, name, evaluation(policy, splits, category=groups[0][0], groups=groups, **extra),
-                    config_key=policy)
+                    config_key=policy, env=None if action_mode is None else {"action_mode": action_mode})

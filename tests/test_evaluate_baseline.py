@@ -20,8 +20,12 @@ from bidexhd.algorithms.evaluate_baseline import (
     zero_actions,
 )
 from bidexhd.cli.main import main
-from bidexhd.report import tables
+from bidexhd.report import paper_numbers, rows, tables
 from bidexhd.report.build import ReportOptions, build_report
+from bidexhd.report.consistency import taskset_info
+from bidexhd.report.headline import baseline_table, headline_table
+from bidexhd.report.hold import FLAG_HEADER, hold_flag_table
+from bidexhd.report.per_task import per_task_table
 from bidexhd.report.runs import load_runs
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.tasks.taskset import SPLITS, TaskSet
@@ -118,19 +122,31 @@ def test_replay_is_refused_while_the_env_lacks_the_residual_mode():
         evaluate_baseline("replay", tiny_taskset(), group=GROUP, episodes=1)
 
 
+def number(cell: str) -> str:
+    """A report cell's mean, without the interval or sd after it."""
+    return cell.split(" ")[0]
+
+
 def test_report_shows_baseline_rows_beside_the_paper_rows(tmp_path):
-    teacher = rf.teacher(tmp_path / "runs", "ippo", GROUP, {"train": [0.5]})
+    teacher = rf.teacher(tmp_path / "runs", "ippo", GROUP, {"train": [[1.0, 0.0]]}, taskset=str(tiny_taskset()))
     files = build_report([teacher, saved(hold_result(), "hold.json")], tmp_path / "report",
                          ReportOptions(rollouts=0, show_progress=False))
-    table1 = {row[0]: row[1:] for row in files.document.tables[1].rows}
-    assert list(table1)[:len(tables.TABLE1_ROWS)] == [spec.name for spec in tables.TABLE1_ROWS]
-    assert list(table1)[len(tables.TABLE1_ROWS):] == ["hold-still baseline"]  # replay was not given: no row
-    hold = hold_result()["splits"]
-    assert table1["hold-still baseline"][:2] == [f"{100 * hold['train']['mean'][k]:.2f}" for k in ("r1@0.1", "r2@0.1")]
-    assert table1["BiDexHD-IPPO"][:2] == ["50.00", "25.00"]
     by_key = {t.key: t for t in files.document.tables}
+    # Table 1: only the row that ran, ours then the paper's; the baselines in their own table
+    label = taskset_info(str(tiny_taskset())).label  # the teacher shares the baseline's task set: no refusal
+    assert [row[:2] for row in by_key["table1"].rows] == [["BiDexHD-IPPO", f"ours: {label}, 1 task"],
+                                                          ["BiDexHD-IPPO", paper_numbers.LABEL]]
+    assert [number(c) for c in by_key["table1"].rows[0][2:4]] == ["50.00", "25.00"]
+    baselines = {row[0]: row[1:] for row in by_key["baselines"].rows}
+    assert list(baselines) == ["hold-still baseline"]  # replay was not given: no row
+    hold = hold_result()["splits"]
+    assert [number(c) for c in baselines["hold-still baseline"][1:3]] == [
+        f"{100 * hold['train']['mean'][k]:.2f}" for k in ("r1@0.1", "r2@0.1")]
+    assert baselines["hold-still baseline"][3:5] == ["--", "--"]  # the tiny task set has no Test Comb task
+    assert [number(c) for c in baselines["hold-still baseline"][5:7]] == [
+        f"{100 * hold['test_new']['mean'][k]:.2f}" for k in ("r1@0.1", "r2@0.1")]
     assert "subtask-hold-still-baseline" in by_key and "hold-stage1" in by_key
-    assert by_key["subtask-bidexhd-ippo"].headers[-1] == tables.FLAG_HEADER
+    assert by_key["subtask-bidexhd-ippo"].headers[-1] == FLAG_HEADER
     markdown = files.markdown.read_text()
     assert "hold-still baseline" in markdown and "Evaluations that no table below takes" not in markdown
 
@@ -140,15 +156,19 @@ def test_report_flags_tasks_whose_stage1_holding_still_meets(tmp_path):
             for s, values in {"train": [0.0, 0.6], "test_comb": [], "test_new": [0.2]}.items()}
     hold = rf.evaluation("baseline", fake, algo="hold", groups=[list(GROUP)], checkpoint=None, iteration=0)
     replay = rf.evaluation("baseline", fake, algo="replay", groups=[list(GROUP)], checkpoint=None, iteration=0)
-    evals = tables.evaluations(load_runs([saved(hold, "hold.json"), saved(replay, "replay.json")]))
-    names = [row[0] for row in tables.table1(evals).rows]
-    assert names[-2:] == ["hold-still baseline", "replay baseline (zero residual)"]
-    flagged = tables.hold_flag_table(evals)
+    evals = rows.evaluations(load_runs([saved(hold, "hold.json"), saved(replay, "replay.json")]))
+    assert headline_table(evals, None) is None  # no Table 1 row ran
+    baselines = {row[0]: row[2:] for row in baseline_table(evals, None).rows}
+    assert list(baselines) == ["hold-still baseline", "replay baseline (zero residual)"]
+    assert [number(c) for c in baselines["hold-still baseline"][:6]] == ["30.00", "15.00", "--", "--", "20.00", "10.00"]
+    flagged = hold_flag_table(evals)
     assert [row[1:] for row in flagged.rows] == [["Train", "train1", "60.00"], ["Test New", "test_new0", "20.00"]]
     subtasks = {t.key: t for t in tables.subtask_tables(evals)}
+    assert list(subtasks) == ["subtask-hold-still-baseline", "subtask-replay-baseline-zero-residual"]  # what ran
     assert subtasks["subtask-replay-baseline-zero-residual"].rows[0][-1] == "2 / 3"
-    assert subtasks["subtask-bidexhd-ppo"].rows[0][2:8] == [tables.NOT_RUN] * 6
-    assert tables.hold_flag_table(evals[1:]) is None and tables.unmatched(evals) == []
+    per_task = {row[0]: row[4] for row in per_task_table(evals, None).rows}
+    assert per_task == {"train0": "no", "train1": "yes (60 %)", "test_new0": "yes (20 %)"}
+    assert hold_flag_table(evals[1:]) is None and rows.unmatched(evals) == []
 
 
 def test_cli_argument_errors_name_the_flag(tmp_path, capsys):

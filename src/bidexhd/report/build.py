@@ -75,8 +75,10 @@ def _results(evals: list[Evaluation], taskset: TaskSetInfo | None, options: Repo
     paragraphs = [options.budget] if options.budget else []
     paragraphs.append("Numbers are what these runs reached. r1: stage-1 success rate; r2: stage-2 tracking rate "
                       "(paper §5.1).")
-    skipped = [*rows.not_run(evals, (*rows.TABLE1_ROWS, *rows.BASELINE_ROWS)),
-               *(f"{name} (K table)" for name in rows.not_run(evals, rows.K_ROWS))]
+    modes = rows.modes_run(evals)  # the paper's rows, and the residual ones too once some residual row ran
+    skipped = [*rows.not_run(evals, [s for s in (*rows.TABLE1_ROWS, *rows.BASELINE_ROWS) if s.mode in (None, *modes)]),
+               *(f"{name} ({'' if mode == rows.ABSOLUTE else mode + ' '}K table)" for mode in modes
+                 for name in rows.not_run(evals, rows.K_ROWS[mode]))]
     if skipped:
         paragraphs.append("Not run (no evaluation given, so not shown): " + ", ".join(skipped) + ".")
     no_values = missing_intervals(evals)
@@ -107,11 +109,11 @@ def _runs(runs: list[Run]) -> list[Section]:
 
 def _variant(run: Run) -> str:
     e = run.evaluation
-    if e.policy == "teacher":
-        return f"{e.algo} / {e.ablation}"
     if e.policy == "baseline":
         return f"{e.algo} (zero actions)"
-    return f"{e.algo}, K = {e.k_future}, teachers: {e.teacher_algo}" if e.policy == "student" else e.algo
+    variant = {"teacher": f"{e.algo} / {e.ablation}",
+               "student": f"{e.algo}, K = {e.k_future}, teachers: {e.teacher_algo}"}.get(e.policy, e.algo)
+    return f"{variant}, {e.mode} actions"
 
 
 def _scope(run: Run) -> str:
@@ -131,7 +133,8 @@ def _tables(evals: list[Evaluation]) -> list[Section]:
     sections = [Section("Per sub-task (appendix C.1)", [], [*tables.subtask_tables(evals), *filter(None, [flagged])]),
                 Section("Students per category (appendix C.2)", [], tables.category_tables(evals)),
                 Section("ε sensitivity and K future steps", [],
-                        [t for t in (tables.epsilon_table(evals), tables.k_table(evals)) if t])]
+                        [t for mode in rows.MODES for t in (tables.epsilon_table(evals, mode=mode),
+                                                            tables.k_table(evals, mode=mode)) if t])]
     return [s for s in sections if s.tables]
 
 
@@ -160,8 +163,8 @@ def _curves(runs: list[Run], out_dir: Path) -> list[Section]:
 def _rollouts(runs: list[Run], out_dir: Path, count: int) -> list[Section]:
     if count <= 0:
         return []
-    # BiDexHD-IPPO first: the paper's teacher
-    specs = sorted(rows.TEACHER_ROWS, key=lambda spec: spec.name != "BiDexHD-IPPO")
+    # BiDexHD-IPPO first (the paper's teacher), then its residual twin
+    specs = sorted(rows.TEACHER_ROWS, key=lambda spec: spec.paper != "BiDexHD-IPPO")
     candidates = [r for spec in specs for r in runs
                   if spec.matches(r.evaluation) and (r.path / "checkpoints").is_dir()]
     if not candidates:

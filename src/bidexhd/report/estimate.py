@@ -52,7 +52,7 @@ class Estimate:
 
 
 def unit_key(e: Evaluation) -> tuple:
-    return e.policy, e.algo, e.ablation, e.teacher_algo, e.k_future, e.action_mode, e.groups
+    return e.policy, e.algo, e.ablation, e.teacher_algo, e.k_future, e.mode, e.groups
 
 
 def estimate(evals: Sequence[Evaluation], split: str, key: str, groups: Sequence[Group] | None = None,

@@ -4,6 +4,11 @@ A report input is a run directory (its `config.json`, `metrics.csv` and, once `b
 `evaluation.json`) or an evaluation JSON file on its own. Malformed files raise `ReportInputError` naming
 the file and the field. Evaluations written before per-episode values were stored (`episodes_values`) still load;
 their tasks have no `values`, so the report shows their cells without an interval.
+
+Action mode (`Evaluation.mode`): the evaluation JSON's "action_mode" (teachers and baselines write it); else, for a
+run directory, its config.json's "env" section's "action_mode" (the env the run trained in; a student's is its
+teachers') or its "teacher" section's env_overrides; else "absolute", the paper's mode, which files written before
+other modes existed used.
 """
 
 from __future__ import annotations
@@ -22,6 +27,8 @@ Group = tuple[str, str, str]
 POLICIES = ("teacher", "student", "bc", "baseline")
 """Baselines (`bidexhd evaluate --baseline`) are evaluation JSON files only; they list their groups like students."""
 EVALUATION_FILE = "evaluation.json"
+ABSOLUTE = "absolute"
+"""The paper's action mode; evaluations that name none are in it."""
 
 
 class ReportInputError(ValueError):
@@ -63,8 +70,14 @@ class Evaluation:
     taskset: str | None = None
     """The "taskset" field: the task set file the evaluation ran on (None in files without it)."""
     action_mode: str | None = None
+    """The "action_mode" field, else the run directory's config.json's (see the module doc); None: neither."""
     seed: int | None = None
     """The training seed, from the run directory's config.json (None for an evaluation file on its own)."""
+
+    @property
+    def mode(self) -> str:
+        """The action mode the policy acted in ("absolute" when no file says)."""
+        return self.action_mode or ABSOLUTE
 
     def tasks(self, split: str, group: Group) -> list[TaskResult]:
         return [t for t in self.splits[split] if t.group == group]
@@ -115,7 +128,19 @@ def load_run(path: str | Path) -> Run:
     seed = config.get(policy, {}).get("seed") if isinstance(config.get(policy), dict) else None
     if evaluation is not None and isinstance(seed, int):
         evaluation = dataclasses.replace(evaluation, seed=seed)
+    if evaluation is not None and evaluation.action_mode is None:
+        evaluation = dataclasses.replace(evaluation, action_mode=_config_action_mode(config))
     return Run(path, path.name, policy, config, metrics, evaluation)
+
+
+def _config_action_mode(config: dict[str, Any]) -> str | None:
+    """config.json's "env"."action_mode", else "teacher"."env_overrides"."action_mode"; None without either."""
+    env, teacher = config.get("env"), config.get("teacher")
+    overrides = teacher.get("env_overrides") if isinstance(teacher, dict) else None
+    for section in (env, overrides):
+        if isinstance(section, dict) and isinstance(section.get("action_mode"), str):
+            return section["action_mode"]
+    return None
 
 
 def read_metrics(path: Path) -> dict[str, list[float]]:

@@ -19,7 +19,7 @@ from bidexhd.report.cells import CELL_NOTE, DEFAULT_EPSILON, EPSILONS, HEADERS, 
 from bidexhd.report.document import Table
 from bidexhd.report.hold import FLAG_EPSILON, FLAG_HEADER, flag_cell
 from bidexhd.report.rows import groups_of, ran, select
-from bidexhd.report.runs import Evaluation
+from bidexhd.report.runs import ABSOLUTE, Evaluation
 
 
 def subtask_tables(evals: Sequence[Evaluation], epsilon: float = DEFAULT_EPSILON) -> list[Table]:
@@ -62,36 +62,47 @@ def category_tables(evals: Sequence[Evaluation]) -> list[Table]:
     tables = []
     for spec in ran(evals, row_specs.STUDENT_ROWS):
         chosen = select(evals, spec)
-        epsilons = _epsilons(chosen) if spec is row_specs.IPPO_DAGGER else [DEFAULT_EPSILON]
+        epsilons = _epsilons(chosen) if spec in row_specs.IPPO_DAGGER.values() else [DEFAULT_EPSILON]
         tables += [category_table(chosen, spec.name, eps) for eps in sorted(epsilons, reverse=True)]
     return tables
 
 
-def epsilon_table(evals: Sequence[Evaluation]) -> Table | None:
-    """BiDexHD-IPPO+DAgger (K = 5) at each ε, beside the paper's; None if it did not run."""
-    chosen = select(evals, row_specs.IPPO_DAGGER)
+def epsilon_table(evals: Sequence[Evaluation], mode: str = ABSOLUTE) -> Table | None:
+    """BiDexHD-IPPO+DAgger (K = 5) of action mode `mode` at each ε, beside the paper's; None if it did not run."""
+    spec = row_specs.IPPO_DAGGER[mode]
+    chosen = select(evals, spec)
     if not chosen:
         return None
     epsilons = _epsilons(chosen)
     columns = [c for eps in epsilons for c in (metric_cells(chosen, eps), paper.cells(paper.EPSILON[eps]))]
     headers = [h for eps in epsilons for h in (f"ε = {eps:g}", f"ε = {eps:g} ({paper.LABEL})")]
-    return Table("epsilon", "Sensitivity of BiDexHD-IPPO+DAgger (K = 5) to ε = ε_succ = ε_track",
-                 f"Each cell as in Table 1, recomputed at that ε; paper columns: {paper.EPSILON_SOURCE}. {CELL_NOTE}",
-                 ["Metric", *headers], transpose(columns))
+    return Table(_mode_key("epsilon", mode), f"Sensitivity of {spec.name} (K = 5) to ε = ε_succ = ε_track",
+                 f"Each cell as in Table 1, recomputed at that ε; paper columns: {paper.EPSILON_SOURCE}"
+                 f"{_paper_mode_note(mode)}. {CELL_NOTE}", ["Metric", *headers], transpose(columns))
 
 
-def k_table(evals: Sequence[Evaluation], epsilon: float = DEFAULT_EPSILON) -> Table | None:
-    """BiDexHD-IPPO+DAgger students of each K that ran, beside the paper's; None if none ran."""
-    specs = ran(evals, row_specs.K_ROWS)
+def k_table(evals: Sequence[Evaluation], epsilon: float = DEFAULT_EPSILON, mode: str = ABSOLUTE) -> Table | None:
+    """BiDexHD-IPPO+DAgger students (action mode `mode`) of each K that ran, beside the paper's; None if none ran."""
+    columns_of_mode = row_specs.K_ROWS[mode]
+    specs = ran(evals, columns_of_mode)
     if not specs:
         return None
-    ks = [row_specs.K_VALUES[row_specs.K_ROWS.index(spec)] for spec in specs]
+    ks = [row_specs.K_VALUES[columns_of_mode.index(spec)] for spec in specs]
     columns = [c for k, spec in zip(ks, specs, strict=True)
                for c in (metric_cells(select(evals, spec), epsilon), paper.cells(paper.K[k]))]
     headers = [h for k in ks for h in (f"K = {k}", f"K = {k} ({paper.LABEL})")]
-    return Table("k-future", f"BiDexHD-IPPO+DAgger with K future steps, ε = {epsilon:g}",
-                 f"Each cell as in Table 1, for the IPPO-distilled students of that K; paper columns: "
-                 f"{paper.K_SOURCE}. {CELL_NOTE}", ["Metric", *headers], transpose(columns))
+    return Table(_mode_key("k-future", mode), f"{row_specs.IPPO_DAGGER[mode].name} with K future steps, "
+                 f"ε = {epsilon:g}", f"Each cell as in Table 1, for the IPPO-distilled students of that K; paper "
+                 f"columns: {paper.K_SOURCE}{_paper_mode_note(mode)}. {CELL_NOTE}", ["Metric", *headers],
+                 transpose(columns))
+
+
+def _mode_key(key: str, mode: str) -> str:
+    return key if mode == ABSOLUTE else f"{key}-{mode}"
+
+
+def _paper_mode_note(mode: str) -> str:
+    return "" if mode == ABSOLUTE else " (absolute actions: the paper has no residual method)"
 
 
 def _epsilons(evals: Sequence[Evaluation]) -> list[float]:
