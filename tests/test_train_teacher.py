@@ -197,3 +197,38 @@ def test_cli_trains_and_resumes(tmp_path, capsys):
     with pytest.raises(SystemExit):
         build_parser().parse_args(["train", "teacher", "--help"])
     assert "--ablation" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("algo", ["ippo", "ppo"])
+def test_adamw_optimiser_trains_checkpoints_and_resumes(algo, tmp_path):
+    """The paper's AdamW (reproduce --config paper): skrl builds Adam, build_teacher swaps in AdamW and its
+    KL-adaptive scheduler; weight decay shows in the saved optimiser state, and a resume keeps it."""
+    from bidexhd.algorithms.agents import build_teacher
+
+    config = tiny_config(algo=algo, optimizer="adamw")
+    env = BimanualEnv(TaskSet_load(), 2, nthread=1, config=config.env_config(),
+                      tasks=TaskSet_load().select(GROUP, "train"))
+    try:
+        agent = build_teacher(config, env, memory=False).agent
+        optimizers = [agent.optimizer] if algo == "ppo" else list(agent.optimizers.values())
+        schedulers = [agent.scheduler] if algo == "ppo" else list(agent.schedulers.values())
+        assert all(type(o) is torch.optim.AdamW for o in optimizers)
+        assert all(s.optimizer is o for s, o in zip(schedulers, optimizers, strict=True))
+    finally:
+        env.close()
+    result = train_teacher(config, tmp_path, show_progress=False)
+    uid = "both" if algo == "ppo" else "left"
+    saved = torch.load(result.checkpoint, weights_only=True)["modules"][uid]["optimizer"]
+    assert saved["param_groups"][0]["weight_decay"] == 0.01 and saved["state"]
+    resumed = train_teacher(resume_config(tmp_path, iterations=3), tmp_path, resume=True, show_progress=False)
+    assert resumed.iteration == 3
+    assert torch.load(resumed.checkpoint, weights_only=True)["modules"][uid]["optimizer"]["param_groups"][0][
+        "weight_decay"] == 0.01
+    with pytest.raises(ValueError, match="optimizer"):
+        tiny_config(optimizer="sgd")
+
+
+def TaskSet_load():
+    from bidexhd.tasks.taskset import TaskSet
+
+    return TaskSet.load(tiny_taskset_file())

@@ -79,6 +79,10 @@ def build_teacher(config: TeacherConfig, env: BimanualEnv, log_dir: str | Path |
                                                        device=device) if memory else None,
                     observation_space=view.observation_space, action_space=view.action_space, device=device, cfg=cfg)
         agent.init()
+        if config.optimizer == "adamw":
+            agent.optimizer, agent.scheduler = _adamw(agent.optimizer, cfg.learning_rate_scheduler[0],
+                                                      cfg.learning_rate_scheduler_kwargs[0])
+            agent.checkpoint_modules["optimizer"] = agent.optimizer
         return Teacher(agent, view, multi_agent=False)
 
     shared = config.algo == "mappo"
@@ -107,4 +111,19 @@ def build_teacher(config: TeacherConfig, env: BimanualEnv, log_dir: str | Path |
                 observation_spaces=view.observation_spaces, state_spaces=view.state_spaces,
                 action_spaces=view.action_spaces, device=device, cfg=cfg_cls(**{**common, **preprocessors, **kwargs}))
     agent.init()
+    if config.optimizer == "adamw":
+        for uid in view.possible_agents:
+            agent.optimizers[uid], agent.schedulers[uid] = _adamw(
+                agent.optimizers[uid], agent.cfg.learning_rate_scheduler[uid][0],
+                agent.cfg.learning_rate_scheduler_kwargs[uid][0])
+            agent.checkpoint_modules[uid]["optimizer"] = agent.optimizers[uid]
     return Teacher(agent, view, multi_agent=True)
+
+
+def _adamw(adam: torch.optim.Optimizer, scheduler_class, scheduler_kwargs: dict):
+    """skrl always builds torch.optim.Adam; the paper's teacher uses AdamW (appendix, IPPO hyper-parameters). The
+    same parameters and step size in an AdamW (torch's default weight decay 0.01), and the scheduler rebuilt on it."""
+    group = adam.param_groups[0]
+    adamw = torch.optim.AdamW([p for g in adam.param_groups for p in g["params"]], lr=group["lr"],
+                              betas=group["betas"], eps=group["eps"])
+    return adamw, (scheduler_class(adamw, **scheduler_kwargs) if scheduler_class is not None else None)

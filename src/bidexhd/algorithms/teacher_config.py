@@ -44,6 +44,9 @@ class TeacherConfig:
     mean/std on the observations)."""
     learning_rate: float = 3e-4
     """Adam step size at the start (paper and public code)."""
+    optimizer: Literal["adam", "adamw"] = "adam"
+    """adam: the public code's (and skrl's) Adam, which every measured CPU run used; adamw: the paper's appendix
+    table (AdamW, torch's default weight decay 0.01), used by `reproduce --config paper`."""
     kl_adaptive: bool = True
     """Adapt the step size to keep the KL per epoch near `desired_kl` (public code's adaptive schedule)."""
     desired_kl: float = 0.016
@@ -95,6 +98,8 @@ class TeacherConfig:
     def __post_init__(self) -> None:
         if self.algo not in ALGOS:
             raise ValueError(f"algo '{self.algo}' is not one of {', '.join(ALGOS)}")
+        if self.optimizer not in ("adam", "adamw"):
+            raise ValueError(f"TeacherConfig.optimizer '{self.optimizer}' is not adam or adamw")
         if self.ablation not in ABLATIONS:
             raise ValueError(f"ablation '{self.ablation}' is not one of {', '.join(ABLATIONS)}")
         self.group, self.hidden_sizes = tuple(self.group), tuple(int(h) for h in self.hidden_sizes)

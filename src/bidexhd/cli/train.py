@@ -44,6 +44,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     teacher.add_argument("--iterations", type=int, default=None,
                          help="PPO iterations of `rollouts` (8) steps each (default 1000; on --resume: keep)")
     teacher.add_argument("--ablation", choices=("none", "no-stage1", "no-gc", "no-bonus"), default="none")
+    teacher.add_argument("--optimizer", choices=("adam", "adamw"), default="adam",
+                         help="adam (public code; default) or adamw (the paper's appendix)")
     teacher.add_argument("--checkpoint-interval", type=int, default=None,
                          help="iterations between checkpoints (default 500; 0: only at the end)")
     teacher.add_argument("--cpu-budget-minutes", type=float, default=None,
@@ -79,6 +81,7 @@ def config_from_args(args: argparse.Namespace):
         checkpoint_interval=(args.checkpoint_interval if args.checkpoint_interval is not None
                              else defaults.checkpoint_interval),
         cpu_budget_minutes=args.cpu_budget_minutes, hidden_sizes=net, ablation=args.ablation, seed=args.seed,
+        optimizer=args.optimizer,
         device=args.device,
         torch_threads=args.torch_threads or None,
         env_overrides={**dict(parse_override(text) for text in args.env),

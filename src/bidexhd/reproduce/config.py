@@ -37,6 +37,8 @@ class ReproduceConfig:
     """PPO iterations per teacher run (8 steps of every env each)."""
     teacher_net: tuple[int, ...] = (256, 256, 128)
     """Teacher actor/critic widths."""
+    teacher_optimizer: str = "adam"
+    """Teacher optimiser: adam (public code, every measured CPU run) or adamw (the paper's appendix)."""
     teacher_checkpoint_interval: int = 250
     """Iterations between teacher checkpoints: what an interrupted run loses at most."""
     student_teacher_algos: tuple[str, ...] = ("ippo", "ppo")
@@ -87,6 +89,7 @@ class ReproduceConfig:
 PRESETS = {
     "paper": ReproduceConfig(name="paper", teacher_num_envs=15000, teacher_iterations=10000,
                              teacher_net=(1024, 1024, 512, 512), teacher_checkpoint_interval=500,
+                             teacher_optimizer="adamw",
                              student_num_envs=5000, student_iterations=5000, student_points=512,
                              student_net=(1024, 1024, 512, 512, 512, 256, 256), student_checkpoint_interval=500,
                              eval_episodes=10, device="cuda", env_overrides={"backend": "warp"}),

@@ -57,7 +57,8 @@ def build_plan(config: ReproduceConfig, out: str | Path, groups: tuple[Group, ..
             stages.append(Stage(f"teacher/{name}", "teacher", run_dir, {
                 **common, "group": group, "algo": algo, "ablation": ablation, "num_envs": config.teacher_num_envs,
                 "iterations": config.teacher_iterations, "hidden_sizes": config.teacher_net,
-                "checkpoint_interval": config.teacher_checkpoint_interval, "env_overrides": config.env_overrides}))
+                "checkpoint_interval": config.teacher_checkpoint_interval, "env_overrides": config.env_overrides,
+                "optimizer": config.teacher_optimizer}))
             stages.append(_evaluation(f"teacher/{name}", run_dir, config))
             if ablation == "none":
                 teacher_dirs[group, algo] = run_dir
