@@ -100,11 +100,14 @@ def test_tiny_quickstart_runs_the_whole_pipeline_and_resumes(tmp_path, capsys):
     assert f"report: {html}" in printed and html.is_file()
     markdown = (out / "report" / "report.md").read_text()
     assert "Quickstart budget 'tiny'" in markdown
-    table1 = markdown.split("**Table 1")[1].split("*Each cell")[0]
-    ippo = next(line for line in table1.splitlines() if line.startswith("| BiDexHD-IPPO |"))
-    dagger = next(line for line in table1.splitlines() if line.startswith("| BiDexHD-IPPO+DAgger |"))
-    assert "not run" not in ippo and "not run" not in dagger
-    assert next(line for line in table1.splitlines() if line.startswith("| BC |")).count("not run") == 6
+    lines = markdown.splitlines()
+    residual = ", residual (ours: demo-guided)"
+    for row in ("BiDexHD-IPPO", "BiDexHD-IPPO+DAgger", "hold-still baseline", "replay baseline (zero residual)"):
+        name = row + (residual if row.startswith("BiDexHD") else "")
+        line = next(line for line in lines if line.startswith(f"| {name} |"))  # rows that ran, with numbers
+        assert any(ch.isdigit() for ch in line.split("|")[2]), line
+    assert not any(line.startswith("| BC |") for line in lines)  # rows that did not run are not tabled
+    assert "Not run" in markdown and "BC" in next(line for line in lines if "Not run" in line)
     assert 'src="data:image/gif;base64,' in html.read_text()
     assert main(["quickstart", "--budget", "tiny", "--out", str(out), "--no-progress"]) == 0
     assert capsys.readouterr().out.count("done already") == 9
