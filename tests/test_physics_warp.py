@@ -202,3 +202,29 @@ def test_bench_and_train_commands_run_on_warp(tmp_path, capsys):
     config = json.loads((run_dir / "config.json").read_text())
     assert config["teacher"]["env_overrides"]["backend"] == "warp" and config["env"]["backend"] == "warp"
     assert (run_dir / "metrics.csv").read_text().count("\n") == 2
+
+
+@pytest.mark.slow
+def test_residual_mode_gives_the_same_targets_and_reference_observations_on_warp(taskset):
+    """The residual action mode on the Warp backend: same reference targets and reference observations as on
+    the CPU backend while both envs are in stage 1 (the reference clock there is the step count alone)."""
+    config = replace(CONFIG, action_mode="residual")
+    envs = [BimanualEnv(taskset, NUM_ENVS, backend=backend, config=config, tasks=taskset.tasks, nthread=1)
+            for backend in ("cpu", "warp")]
+    try:
+        first = [env.reset(seed=0)[0] for env in envs]
+        torch.testing.assert_close(first[0]["left"][:, -44:], first[1]["left"][:, -44:].cpu())
+        generator = torch.Generator().manual_seed(0)
+        start = envs[1].reference_next.copy()
+        for _ in range(FREE_STEPS):
+            actions = {s: torch.rand(NUM_ENVS, 22, generator=generator) * 2 - 1 for s in ("left", "right")}
+            out = [env.step(actions) for env in envs]
+            assert not any(env.stages.stage2.any() for env in envs)
+            torch.testing.assert_close(envs[0].targets, envs[1].targets)
+            np.testing.assert_allclose(envs[0].reference_next, envs[1].reference_next)
+            torch.testing.assert_close(out[0][0]["right"][:, -44:], out[1][0]["right"][:, -44:].cpu(), atol=1e-5,
+                                       rtol=1e-5)
+        assert np.abs(envs[1].reference_next - start).max() > 0.01  # the reference really moves
+    finally:
+        for env in envs:
+            env.close()

@@ -101,7 +101,9 @@ def test_tiny_quickstart_runs_the_whole_pipeline_and_resumes(tmp_path, capsys):
     markdown = (out / "report" / "report.md").read_text()
     assert "Quickstart budget 'tiny'" in markdown
     lines = markdown.splitlines()
-    residual = ", residual (ours: demo-guided)"
+    from bidexhd.reproduce.quickstart import BUDGETS
+
+    residual = ", residual (ours: demo-guided)" if BUDGETS["tiny"].action_mode == "residual" else ""
     for row in ("BiDexHD-IPPO", "BiDexHD-IPPO+DAgger", "hold-still baseline", "replay baseline (zero residual)"):
         name = row + (residual if row.startswith("BiDexHD") else "")
         line = next(line for line in lines if line.startswith(f"| {name} |"))  # rows that ran, with numbers

@@ -1,10 +1,9 @@
 """The quickstart: the whole pipeline on one sub-task group of the default benchmark, sized by a budget.
 
 Stages: build the task set from the GRAB motions, retarget and replay every task to mark infeasible ones,
-train an IPPO teacher on one group (demonstration-guided: residual actions around the retargeted human hands),
-distil a K = 5 student for that group's category restricted to that teacher, evaluate both and the hold-still and
-replay baselines on the same tasks, write the report. It is the reproduction plan (bidexhd.reproduce.plan) with two
-stages in front, so it resumes the same way.
+train an IPPO teacher on one group, distil a K = 5 student for that group's category restricted to that
+teacher, evaluate both and the hold-still and replay baselines on the same tasks, write the report. It is the
+reproduction plan (bidexhd.reproduce.plan) with two stages in front, so it resumes the same way.
 """
 
 from __future__ import annotations
@@ -22,8 +21,9 @@ class QuickstartBudget:
     group: Group = ("lift", "vessel", "figure")
     """The group taught and distilled: every object starts outside ε = 0.1 m of its reference (holding still
     meets no stage 1), tracked segments of 19–68 frames, Train and Test New tasks."""
-    action_mode: str = "residual"
-    """The teacher's EnvConfig.action_mode: residual (demonstration-guided, BENCHMARKS.md "Residual teachers")."""
+    action_mode: str = "absolute"
+    """The teacher's EnvConfig.action_mode: the paper's absolute actions, which measured better than the residual
+    mode at 30 CPU-minutes on this group (BENCHMARKS.md, "Demonstration-guided teachers")."""
     pairs: int | None = None
     """Build only the group, from its first `pairs` benchmark pairs (None: the whole benchmark, every group)."""
     teacher_iterations: int
