@@ -8,7 +8,6 @@ import math
 import tempfile
 from pathlib import Path
 
-import pytest
 import torch
 
 import report_factory as rf
@@ -16,7 +15,6 @@ from bidexhd.algorithms.evaluate import SCHEMA_VERSION
 from bidexhd.algorithms.evaluate_baseline import (
     baseline_env_config,
     evaluate_baseline,
-    supported_action_modes,
     zero_actions,
 )
 from bidexhd.cli.main import main
@@ -33,8 +31,6 @@ from factories import benchmark_taskset_file
 
 GROUP = ("pour", "vessel", "vessel")
 KEYS = [f"{m}@{eps}" for eps in ("0.05", "0.075", "0.1") for m in ("r1", "r2")]
-residual_pending = pytest.mark.skipif("residual" not in supported_action_modes(),
-                                      reason="EnvConfig.action_mode has no 'residual' yet")
 
 
 @functools.cache
@@ -97,7 +93,6 @@ def test_hold_moves_no_joint_target():
         env.close()
 
 
-@residual_pending
 def test_replay_baseline_follows_the_reference_motion():
     result = evaluate_baseline("replay", tiny_taskset(), group=GROUP, episodes=1, nthread=1)
     assert (result["policy"], result["algo"], result["action_mode"]) == ("baseline", "replay", "residual")
@@ -113,13 +108,6 @@ def test_replay_baseline_follows_the_reference_motion():
         assert not torch.allclose(env.targets, start)  # zero residual replays the human motion: the hands move
     finally:
         env.close()
-
-
-def test_replay_is_refused_while_the_env_lacks_the_residual_mode():
-    if "residual" in supported_action_modes():
-        pytest.skip("EnvConfig.action_mode has 'residual': test_replay_baseline_follows_the_reference_motion runs")
-    with pytest.raises(ValueError, match="residual"):
-        evaluate_baseline("replay", tiny_taskset(), group=GROUP, episodes=1)
 
 
 def number(cell: str) -> str:

@@ -27,7 +27,6 @@ JSON (the schema of `evaluate.py`, `schema_version` 1), with
 from __future__ import annotations
 
 import dataclasses
-import typing
 from pathlib import Path
 from typing import Any
 
@@ -45,21 +44,11 @@ ACTION_MODES = {"hold": "delta", "replay": "residual"}
 """Baseline name → the EnvConfig action mode in which its zero action means what the baseline does."""
 
 
-def supported_action_modes() -> tuple[str, ...]:
-    """The values EnvConfig.action_mode's annotation allows (the env treats any other value as "delta")."""
-    return typing.get_args(typing.get_type_hints(EnvConfig)["action_mode"])
-
-
 def baseline_env_config(baseline: str, seed: int = 0, base: EnvConfig | None = None) -> EnvConfig:
     if baseline not in ACTION_MODES:
         raise ValueError(f"baseline '{baseline}' is not one of {', '.join(ACTION_MODES)}")
-    mode = ACTION_MODES[baseline]
-    if mode not in supported_action_modes():
-        raise ValueError(f"baseline '{baseline}' needs EnvConfig action_mode '{mode}', which this version of "
-                         f"the env lacks (it has {', '.join(supported_action_modes())})")
-    config = dataclasses.replace(base or EnvConfig(), action_mode=mode, seed=seed)
-    if hasattr(config, "reference_start_share"):  # residual mode's training-only random starts: never here
-        config.reference_start_share = 0.0
+    config = dataclasses.replace(base or EnvConfig(), action_mode=ACTION_MODES[baseline], seed=seed)
+    config.reference_start_share = 0.0  # residual mode's training-only random starts: never in evaluation
     return config
 
 
