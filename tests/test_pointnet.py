@@ -50,3 +50,19 @@ def test_policy_without_log_std_is_deterministic_and_says_so():
         raise AssertionError("distribution() must refuse without a log-std")
     stochastic = StudentPolicy(PROPRIO_SIZE, 8, hidden_sizes=(16,), init_std=0.5)
     assert torch.allclose(stochastic.distribution(obs).stddev, torch.full((2, 22), 0.5))
+
+
+def test_cpu_point_features_match_the_layers_as_written_values_and_gradients():
+    torch.manual_seed(0)
+    net = PointNet().double()
+    clouds = torch.randn(4, 40, 3, dtype=torch.float64)
+    clouds[:, 1] = clouds[:, 0]  # equal points: ties in the max
+    weights = torch.randn(4, EMBEDDING_SIZE, dtype=torch.float64)
+    fast, written = net(clouds), net.head(net.pooled_features(clouds))
+    assert torch.allclose(fast, written, atol=1e-12)
+    grads = torch.autograd.grad((fast * weights).sum(), list(net.parameters()))
+    expected = torch.autograd.grad((written * weights).sum(), list(net.parameters()))
+    for (name, _), got, want in zip(net.named_parameters(), grads, expected, strict=True):
+        assert torch.allclose(got, want, atol=1e-12), name
+    with torch.no_grad():  # the acting path keeps nothing for a backward pass and computes the same
+        assert torch.allclose(net(clouds), fast, atol=1e-12)

@@ -112,7 +112,9 @@ def run_dagger(config: StudentConfig, run_dir: str | Path, *, resume: bool = Fal
     students = build_students(PROPRIO_SIZE + 3 * config.k_future, config.num_points, config.hidden_sizes,
                               config.activation).to(rank.device)
     rank.broadcast_module(students)
-    optimizer = torch.optim.AdamW(students.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay)
+    # fused: one kernel over all parameters instead of a loop over them (~5x faster step on a CPU, same update)
+    optimizer = torch.optim.AdamW(students.parameters(), lr=config.learning_rate, weight_decay=config.weight_decay,
+                                  fused=True)
     modules = checkpoint_modules(students, optimizer)
     stats = EpisodeStats(metric_keys(env_config.thresholds), window=max(200, config.num_envs))
     start, env_steps, wall_before = restore_run(checkpoint, modules, stats)
