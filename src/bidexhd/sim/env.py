@@ -26,13 +26,8 @@ from bidexhd.sim.leap_constants import HAND_DOF, WRIST_DOF
 from bidexhd.sim.metrics import EpisodeMetrics
 from bidexhd.sim.observations import SENSOR_BLOCKS, observation_layout, side_observation
 from bidexhd.sim.physics import BatchedPhysics
-from bidexhd.sim.reference_tensors import (
-    build_reference_tensors,
-    needed_steps,
-    reference_joints,
-    residual_scales,
-    task_references,
-)
+from bidexhd.sim.reference_hands import reference_hands
+from bidexhd.sim.reference_tensors import build_reference_tensors, needed_steps, reference_joints, residual_scales
 from bidexhd.sim.reward import side_reward
 from bidexhd.sim.scene import build_scenes
 from bidexhd.sim.stages import StageTracker, tracking_frequency
@@ -86,6 +81,7 @@ class BimanualEnv:
         self.episode_limit = torch.full((num_envs,), self.config.episode_length, dtype=torch.long, device=self.device)
         self.reference, self.reference_next = None, np.zeros((num_envs, 2 * ACTION_SIZE), np.float32)
         self.residual = np.zeros((num_envs, 2 * ACTION_SIZE), np.float32)
+        self._residual_scale = np.zeros(2 * ACTION_SIZE, np.float32)  # read by joint_controls in residual mode only
         if residual:
             self._build_reference(taskset, scenes)
         self.prev_action = torch.zeros(2 * num_envs, ACTION_SIZE, device=self.device)
@@ -106,7 +102,8 @@ class BimanualEnv:
     def _build_reference(self, taskset: TaskSet, scenes) -> None:
         """Residual mode: every env's reference joints, its next targets and the episode limits they need."""
         tasks = self.tasks[: self.num_envs]
-        references = task_references(taskset, tasks, scenes, self.config.reference)
+        references = [reference_hands(taskset, task, scene, self.config.reference)
+                      for task, scene in zip(tasks, scenes, strict=True)]
         initial = [np.stack([s.initial_qpos[getattr(s, side).qpos_adr] for side in SIDES]) for s in scenes]
         self.reference = build_reference_tensors(references, initial, self.num_envs, self.device)
         for task_id, reason in self.reference.missing.items():
@@ -167,11 +164,11 @@ class BimanualEnv:
         left, right = (actions[s].detach().to("cpu", torch.float32).numpy() for s in SIDES)
         action, targets = np.empty((n, 2 * ACTION_SIZE), np.float32), np.empty((n, 2 * ACTION_SIZE), np.float32)
         stacked, ctrl = np.empty((2 * n, ACTION_SIZE), np.float32), np.zeros((n, self.scene.model.nu))
-        residual = self.residual.copy()
-        scale = self._residual_scale if self.reference is not None else self._smoothing_np
+        residual = self.residual.copy()  # `controls` has no side effects: `step` keeps the updated offsets
         joint_controls(left, right, self.targets.numpy(), self._low_np, self._span_np, self._smoothing_np,
-                       ACTION_MODES[self.config.action_mode], np.float32(self.config.delta_scale), scale,
-                       self.reference_next, residual, self._actuators, action, targets, ctrl, stacked)
+                       ACTION_MODES[self.config.action_mode], np.float32(self.config.delta_scale),
+                       self._residual_scale, self.reference_next, residual, self._actuators, action, targets, ctrl,
+                       stacked)
         self._next_residual = residual
         return torch.from_numpy(action), torch.from_numpy(targets), ctrl, torch.from_numpy(stacked).to(self.device)
 
@@ -224,11 +221,12 @@ class BimanualEnv:
             chosen = self._rng.random(len(env_ids)) < self.config.reference_start_share
             frames[chosen] = np.floor(self._rng.random(int(chosen.sum()))
                                       * self.reference.start_frames[env_ids[chosen]]).astype(np.int64)
-            stage1 = self.reference.stage1.cpu().numpy()
-            for k in np.flatnonzero(frames):
-                env = env_ids[k]
-                qpos[k, self._qpos_index.cpu().numpy()] = np.concatenate(
-                    [stage1[env, frames[k]], stage1[env + self.num_envs, frames[k]]])
+            posed = np.flatnonzero(frames)
+            if posed.size:  # hands at their reference frame (left rows env, right rows env + N), objects untouched
+                envs, at = (torch.as_tensor(a, device=self.device) for a in (env_ids[posed], frames[posed]))
+                joints = torch.cat([self.reference.stage1[envs, at], self.reference.stage1[envs + self.num_envs, at]],
+                                   dim=1)
+                qpos[np.ix_(posed, self._qpos_index.cpu().numpy())] = joints.cpu().numpy()
         self._restart(env_ids, qpos, frames)
 
     def restart_from(self, env_ids: np.ndarray, qpos: np.ndarray) -> dict[str, Tensor]:

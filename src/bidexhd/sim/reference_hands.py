@@ -103,10 +103,6 @@ class ReferenceHands:
     palm_error: dict[str, float] = field(default_factory=dict)
     """Over the tracked segment: median and max palm position (m) and rotation (rad) error, share missing."""
 
-    @property
-    def steps(self) -> int:
-        return len(self.stage1) + len(self.track)
-
 
 def _pose(pos: np.ndarray, mat: np.ndarray) -> np.ndarray:
     out = np.eye(4)

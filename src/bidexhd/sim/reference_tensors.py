@@ -18,9 +18,7 @@ import torch
 from torch import Tensor
 
 from bidexhd.sim.leap_constants import HAND_DOF, WRIST_DOF
-from bidexhd.sim.reference_hands import ReferenceConfig, ReferenceHands, reference_hands
-from bidexhd.sim.scene import Scene
-from bidexhd.tasks.taskset import Task, TaskSet
+from bidexhd.sim.reference_hands import ReferenceHands
 
 
 @dataclass
@@ -31,11 +29,6 @@ class ReferenceTensors:
     track_length: Tensor  # (N,) long
     start_frames: np.ndarray  # (N,) rows [0, start_frames) of stage 1 a reference-state start may begin at
     missing: dict[str, str] = field(default_factory=dict)  # task id -> why it has no reference
-
-
-def task_references(taskset: TaskSet, tasks: Sequence[Task], scenes: Sequence[Scene],
-                    config: ReferenceConfig) -> list[ReferenceHands]:
-    return [reference_hands(taskset, task, scene, config) for task, scene in zip(tasks, scenes, strict=True)]
 
 
 def build_reference_tensors(references: Sequence[ReferenceHands], initial_joints: Sequence[np.ndarray],
