@@ -202,7 +202,7 @@ def test_reference_state_starts_pose_the_hands_and_advance_the_clock():
 
 
 def test_evaluation_config_never_starts_from_a_reference_state(monkeypatch):
-    """evaluate_checkpoint zeroes reference_start_share whatever the teacher trained with."""
+    """evaluate_checkpoint zeroes reference_start_share and the physics assist whatever the teacher trained with."""
     from bidexhd.algorithms import evaluate
 
     seen = []
@@ -211,14 +211,15 @@ def test_evaluation_config_never_starts_from_a_reference_state(monkeypatch):
         pass
 
     def fake_env(taskset, num_envs, **kwargs):
-        seen.append(kwargs["config"].reference_start_share)
+        seen.append((kwargs["config"].reference_start_share, kwargs["config"].assist.active))
         raise Stop
 
     monkeypatch.setattr(evaluate, "BimanualEnv", fake_env)
     from bidexhd.algorithms.teacher_config import TeacherConfig
 
-    config = TeacherConfig(taskset="x.npz", env_overrides={"action_mode": "residual", "reference_start_share": 0.7})
-    assert math.isclose(config.env_config().reference_start_share, 0.7)
+    config = TeacherConfig(taskset="x.npz", env_overrides={"action_mode": "residual", "reference_start_share": 0.7,
+                                                           "assist.gravity": 0.0, "assist.steps": 100})
+    assert math.isclose(config.env_config().reference_start_share, 0.7) and config.env_config().assist.active
     monkeypatch.setattr(evaluate, "resolve_checkpoint", lambda path: path)
     monkeypatch.setattr(evaluate, "load_checkpoint", lambda path: {"config": config.to_dict(), "modules": {},
                                                                    "iteration": 1, "env_steps": 1})
@@ -228,4 +229,4 @@ def test_evaluation_config_never_starts_from_a_reference_state(monkeypatch):
     monkeypatch.setattr(evaluate.TeacherConfig, "from_dict", classmethod(lambda cls, data: cfg))
     with pytest.raises(Stop):
         evaluate.evaluate_checkpoint("run", episodes=1)
-    assert seen == [0.0]
+    assert seen == [(0.0, False)]

@@ -43,6 +43,7 @@ from bidexhd.algorithms.run_log import metric_keys
 from bidexhd.algorithms.teacher_config import TeacherConfig
 from bidexhd.algorithms.teacher_pool import TeacherPool, TeacherRun
 from bidexhd.sim.env import BimanualEnv
+from bidexhd.sim.env_config import without_training_aids
 from bidexhd.tasks.taskset import SPLITS, Task, TaskSet
 
 SCHEMA_VERSION = 1
@@ -65,8 +66,7 @@ def evaluate_checkpoint(checkpoint: str | Path, *, taskset: str | Path | None = 
         torch.set_num_threads(config.torch_threads)
     taskset_path = str(taskset or config.taskset)
     loaded = TaskSet.load(taskset_path)
-    env_config = config.env_config()
-    env_config.reference_start_share = 0.0  # evaluation starts from the task's true initial state, always
+    env_config = without_training_aids(config.env_config())  # the task's true initial state and physics, always
     run = TeacherRun(str(path), path, config, payload["modules"])
 
     def run_split(tasks: list[Task]) -> dict[str, Tensor]:

@@ -26,7 +26,6 @@ JSON (the schema of `evaluate.py`, `schema_version` 1), with
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 from typing import Any
 
@@ -36,7 +35,7 @@ from torch import Tensor
 from bidexhd.algorithms.evaluate import SCHEMA_VERSION, evaluate_splits, first_episode_metrics
 from bidexhd.algorithms.run_log import metric_keys
 from bidexhd.sim.env import BimanualEnv
-from bidexhd.sim.env_config import EnvConfig
+from bidexhd.sim.env_config import EnvConfig, without_training_aids
 from bidexhd.tasks.taskset import SPLITS, Task, TaskSet
 
 Group = tuple[str, str, str]
@@ -47,9 +46,7 @@ ACTION_MODES = {"hold": "delta", "replay": "residual"}
 def baseline_env_config(baseline: str, seed: int = 0, base: EnvConfig | None = None) -> EnvConfig:
     if baseline not in ACTION_MODES:
         raise ValueError(f"baseline '{baseline}' is not one of {', '.join(ACTION_MODES)}")
-    config = dataclasses.replace(base or EnvConfig(), action_mode=ACTION_MODES[baseline], seed=seed)
-    config.reference_start_share = 0.0  # residual mode's training-only random starts: never in evaluation
-    return config
+    return without_training_aids(base or EnvConfig(), action_mode=ACTION_MODES[baseline], seed=seed)
 
 
 def zero_actions(env: BimanualEnv) -> dict[str, Tensor]:

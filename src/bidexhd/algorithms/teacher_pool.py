@@ -21,7 +21,7 @@ from bidexhd.algorithms.checkpoint import load_checkpoint, resolve_checkpoint, r
 from bidexhd.algorithms.env_adapters import finite
 from bidexhd.algorithms.teacher_config import TeacherConfig
 from bidexhd.sim.env import BimanualEnv
-from bidexhd.sim.env_config import EnvConfig
+from bidexhd.sim.env_config import EnvConfig, without_training_aids
 
 _PRIVATE_FIELDS = ("seed",)  # the only EnvConfig field teachers may differ in
 
@@ -67,8 +67,9 @@ def _observed_differences(a: EnvConfig, b: EnvConfig) -> list[str]:
 
 
 def shared_env_config(runs: list[TeacherRun], seed: int) -> EnvConfig:
-    """The env configuration the teachers trained in, its reset noise seeded by `seed`."""
-    return dataclasses.replace(runs[0].config.env_config(), seed=seed)
+    """The env configuration the teachers trained in, without their training aids (students learn and are
+    evaluated from the true initial state in the true physics), its reset noise seeded by `seed`."""
+    return without_training_aids(runs[0].config.env_config(), seed=seed)
 
 
 class TeacherPool:

@@ -121,6 +121,7 @@ def train_teacher(config: TeacherConfig, run_dir: str | Path, *, resume: bool = 
 
     # ---- the loop ----------------------------------------------------------------------------------------
     agent, timesteps = teacher.agent, config.iterations * config.rollouts
+    env.control_steps = start * config.rollouts  # the physics assist's clock goes on where the run stopped
     obs, _ = teacher.env.reset(seed=rank.seed(config.seed) + start)
     states = teacher.env.state()
     t0, c0, completed, saved, interrupted = time.perf_counter(), time.process_time(), start, None, False

@@ -89,6 +89,9 @@ class BimanualEnv:
         self.initial_obj_pos = torch.zeros(2 * num_envs, 3, device=self.device)
         self.episode_step = torch.zeros(num_envs, dtype=torch.long, device=self.device)
         self.blowups = 0
+        self.control_steps = 0
+        """Control steps this env has taken since training began (a resumed run sets it): the assist's clock."""
+        self._assist_scales = (1.0, 1.0)
         self._rng = np.random.default_rng(self.config.seed)
         self._onehot = torch.nn.functional.one_hot(self.task_data.identifier, self.config.max_objects).float()
         self.layout = observation_layout(self.config.max_objects, self.config.include_targets, residual)
@@ -175,6 +178,7 @@ class BimanualEnv:
     def step(self, actions: dict[str, Tensor]):
         _, self.targets, ctrl, self.prev_action = self._controls(actions)
         self.residual = self._next_residual
+        self._apply_assist()
         blown = self.physics.step(ctrl)  # numpy (cpu) or a device tensor (warp)
         terms, terminated, truncated, any_done = self._post_step(blown)
         info = {"reward_terms": terms, "blowups": int(blown.sum())}
@@ -187,6 +191,18 @@ class BimanualEnv:
         rewards = {s: terms["r_total"][s][:, None] for s in SIDES}
         return (self._observations(), rewards, dict.fromkeys(SIDES, terminated), dict.fromkeys(SIDES, truncated),
                 info)
+
+    @property
+    def assist_scales(self) -> tuple[float, float]:
+        """(gravity, friction) scales the physics ran at in the last step (1, 1: the true physics)."""
+        return self._assist_scales
+
+    def _apply_assist(self) -> None:
+        scales = self.config.assist.scales(self.control_steps)
+        self.control_steps += 1
+        if scales != self._assist_scales:
+            self.physics.scale_physics(*scales)
+            self._assist_scales = scales
 
     def state(self) -> Tensor:
         """Both sides' observations side by side (the centralised critic's input for MAPPO)."""

@@ -3,10 +3,11 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
 from bidexhd.sim.metrics import DEFAULT_THRESHOLDS
+from bidexhd.sim.physics_assist import AssistConfig
 from bidexhd.sim.reference_hands import ReferenceConfig
 from bidexhd.sim.reward import RewardConfig
 from bidexhd.sim.scene import SceneConfig
@@ -37,6 +38,9 @@ class EnvConfig:
     """Residual mode, training only: the share of resets that start at a random frame of the approach or grasp
     segment (hands posed from the reference, objects at their start pose, the stage-1 clock at that frame).
     Evaluation always starts from the task's true initial state (evaluate.py sets this to 0)."""
+    assist: AssistConfig = field(default_factory=AssistConfig)
+    """Training only: weaker gravity and more friction at first, going linearly to the true physics
+    (sim/physics_assist.py; e.g. --env assist.gravity=0 assist.friction=3 assist.steps=15000). Off by default."""
     delta_scale: float = 0.05
     """Largest target change per control step in delta mode, as a fraction of the joint range."""
     hand_smoothing: float = 0.1
@@ -86,6 +90,7 @@ class EnvConfig:
     """Contact and constraint buffer sizes and CUDA-graph use of the "warp" backend."""
 
     def __post_init__(self) -> None:
+        self.assist.__post_init__()
         if not 0.0 <= self.reference_start_share <= 1.0:
             raise ValueError(f"EnvConfig.reference_start_share must be in [0, 1], got {self.reference_start_share}")
         if self.episode_length < 1:
@@ -93,6 +98,12 @@ class EnvConfig:
         for name in ("hand_smoothing", "wrist_smoothing"):
             if not 0.0 < getattr(self, name) <= 1.0:
                 raise ValueError(f"EnvConfig.{name} must be in (0, 1], got {getattr(self, name)}")
+
+
+def without_training_aids(config: EnvConfig, **changes: Any) -> EnvConfig:
+    """A copy that starts every episode from the task's true initial state in the true physics: no
+    reference-state starts, no physics assist. Evaluation, the baselines and the students run this."""
+    return replace(config, reference_start_share=0.0, assist=AssistConfig(), **changes)
 
 
 def apply_overrides(config: EnvConfig, overrides: Mapping[str, Any]) -> EnvConfig:

@@ -78,6 +78,7 @@ class BatchedPhysics:
         self._pool = ThreadPoolExecutor(len(self.threads) - 1) if len(self.threads) > 1 else None
         self._ctrl = np.zeros((self.num_envs, first.nu))
         self._scratch: dict[int, mujoco.MjData] = {}  # per model, for resets
+        self._base_physics = {id(m): (m.opt.gravity.copy(), m.geom_friction.copy()) for m in self.models}
 
     @property
     def nthread(self) -> int:
@@ -112,6 +113,13 @@ class BatchedPhysics:
         went_back = self.state[:, 0] < time_before + 0.5 * self.substeps * self.timestep
         too_fast = np.abs(np.nan_to_num(self.qvel, nan=np.inf)).max(axis=1) > self.max_qvel
         return ~finite | went_back | too_fast
+
+    def scale_physics(self, gravity: float, friction: float) -> None:
+        """Gravity and every geom's friction at these multiples of the compiled model's (the training assist)."""
+        for model in {id(m): m for m in self.models}.values():
+            base_gravity, base_friction = self._base_physics[id(model)]
+            model.opt.gravity[:] = gravity * base_gravity
+            model.geom_friction[:] = friction * base_friction
 
     def set_state(self, env_ids: np.ndarray, qpos: np.ndarray, qvel: np.ndarray | None = None) -> None:
         """Put worlds at a configuration (time 0, zero velocity unless given) and refresh their sensors."""

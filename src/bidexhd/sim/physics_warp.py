@@ -100,6 +100,7 @@ class WarpPhysics:
         with wp.ScopedDevice(self.device):
             self.model = per_world_model(batched)
             self.model.opt.warn_overflow = 0  # reported below as WarpBufferOverflow, not printed per kernel
+            self._base_physics = (self.model.opt.gravity.numpy().copy(), self.model.geom_friction.numpy().copy())
             self.data = mjw.put_data(mjm, mujoco.MjData(mjm), nworld=num_envs, nconmax=self.nconmax, njmax=self.njmax)
         self.qpos, self.qvel = wp.to_torch(self.data.qpos), wp.to_torch(self.data.qvel)
         self.ctrl, self.sensordata = wp.to_torch(self.data.ctrl), wp.to_torch(self.data.sensordata)
@@ -157,6 +158,13 @@ class WarpPhysics:
         """(num_envs,) contacts each world had in its last substep (sizing and diagnostics)."""
         active = wp.to_torch(self.data.contact.worldid)[: int(wp.to_torch(self.data.nacon)[0])]
         return torch.bincount(active.long(), minlength=self.num_envs)
+
+    def scale_physics(self, gravity: float, friction: float) -> None:
+        """Gravity and every geom's friction at these multiples of the compiled model's (the training assist); the
+        device arrays are written in place, so a captured CUDA graph reads the new values."""
+        base_gravity, base_friction = self._base_physics
+        self.model.opt.gravity.assign(gravity * base_gravity)
+        self.model.geom_friction.assign(friction * base_friction)
 
     def set_state(self, env_ids: np.ndarray | Tensor, qpos: np.ndarray | Tensor,
                   qvel: np.ndarray | Tensor | None = None) -> None:
