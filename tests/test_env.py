@@ -173,3 +173,35 @@ def test_an_object_out_of_reach_ends_the_episode(taskset):
     _, _, terminated, _, info = env.step({s: torch.zeros(2, 22) for s in env.agents})
     assert terminated["right"][:, 0].tolist() == [False, True] and info["blowups"] == 0
     env.close()
+
+
+def test_a_segment_longer_than_the_episode_ends_by_finishing_not_by_time_out():
+    """The time-out is raised to hold stage 1, the u-step hold and the whole tracked segment (issue 13.5): the knife
+    tasks start within ε of x̂_0, so holding still switches to stage 2 after u steps and the episode ends when the
+    tracking clock has played the segment, although episode_length (10) is far shorter."""
+    from factories import benchmark_taskset_file
+    from bidexhd.tasks.taskset import TaskSet
+
+    knives = TaskSet.load(benchmark_taskset_file(("lift", "utensil", "shape"), 2, min_group_size_for_test=99))
+    ends = {}
+    for approach in (150, None):
+        config = EnvConfig(action_mode="delta", object_noise=0.0, episode_length=10, approach_steps=approach)
+        env = BimanualEnv(knives, 1, nthread=1, config=config, tasks=knives.tasks[:1])
+        task = knives.tasks[0]
+        try:
+            assert env.max_episode_length == (max(10, 150 + config.u + task.track_length - 1 + config.episode_margin)
+                                              if approach else 10)
+            env.reset(seed=0)
+            zero = {s: torch.zeros(1, 22) for s in env.agents}
+            for step in range(1, env.max_episode_length + 1):
+                _, _, terminated, truncated, _ = env.step(zero)
+                if terminated["left"].any() or truncated["left"].any():
+                    ends[approach] = (step, bool(terminated["left"][0, 0]))
+                    break
+        finally:
+            env.close()
+    assert task.track_length > 10 + 1
+    assert ends[None] == (10, False)  # cut by the time-out
+    step, finished = ends[150]
+    assert finished, ends  # the segment was played to its end, well before the raised time-out
+    assert abs(step - (EnvConfig().u + task.track_length - 1)) <= 1, (step, task.track_length)

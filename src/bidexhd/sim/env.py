@@ -79,6 +79,8 @@ class BimanualEnv:
         self.metrics = EpisodeMetrics(num_envs, self.config.thresholds, self.config.u, self.device)
         self._build_indices()
         self.episode_limit = torch.full((num_envs,), self.config.episode_length, dtype=torch.long, device=self.device)
+        if self.config.approach_steps is not None and not residual:
+            self._fit_episodes(self.config.approach_steps)
         self.reference, self.reference_next = None, np.zeros((num_envs, 2 * ACTION_SIZE), np.float32)
         self.residual = np.zeros((num_envs, 2 * ACTION_SIZE), np.float32)
         self._residual_scale = np.zeros(2 * ACTION_SIZE, np.float32)  # read by joint_controls in residual mode only
@@ -112,11 +114,15 @@ class BimanualEnv:
         for task_id, reason in self.reference.missing.items():
             print(f"warning: task {task_id} has no reference hand trajectory ({reason}); its reference holds the "
                   "initial pose")
-        needed = needed_steps(self.reference, self.task_data.tracking_frequency, self.task_data.track_length,
-                              self.config.u) + self.config.episode_margin
-        self.episode_limit = torch.maximum(self.episode_limit, needed)
+        self._fit_episodes(self.reference.stage1_length)
         self._update_reference_next()
         self._residual_scale = residual_scales(self.config.residual_scale, self.scene.config.embodiment)
+
+    def _fit_episodes(self, stage1_steps: Tensor | int) -> None:
+        """Raise the envs' time-outs where their task needs more (no tracked segment is cut by the time-out)."""
+        needed = needed_steps(stage1_steps, self.task_data.tracking_frequency, self.task_data.track_length,
+                              self.config.u) + self.config.episode_margin
+        self.episode_limit = torch.maximum(self.episode_limit, needed.to(self.device))
 
     @property
     def max_episode_length(self) -> int:

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field, fields, replace
 from typing import Any, Literal
 
 from bidexhd.sim.metrics import DEFAULT_THRESHOLDS
@@ -51,11 +51,15 @@ class EnvConfig:
     inertia filters the targets; our floating wrist follows a target within ~0.1 s, so unsmoothed exploration
     noise shakes the hand and flings the objects (BENCHMARKS.md: Train r1 0 vs 0.045 after ~57 k env steps)."""
     episode_length: int = 300
-    """Control steps per episode (6 s at 50 Hz): time to grasp and lift plus the ~2 s GRAB segments. In residual
-    mode an env's limit is raised where its task needs more: the whole stage-1 reference, the u-step hold and the
-    tracked segment at the tracking clock, plus `episode_margin`, so no tracked segment is cut by the time-out."""
+    """Control steps per episode (6 s at 50 Hz): time to grasp and lift plus the ~2 s GRAB segments. An env's limit
+    is raised where its task needs more, so that no tracked segment is cut by the time-out (the paper's 1000 steps
+    for TACO): stage 1 (`approach_steps`, or in residual mode the whole stage-1 reference), the u-step hold and the
+    tracked segment at the tracking clock, plus `episode_margin`."""
+    approach_steps: int | None = 150
+    """Absolute and delta modes: control steps allowed for stage 1 when a task's episode is sized (see
+    episode_length); None: every episode ends at episode_length (short smoke runs)."""
     episode_margin: int = 20
-    """Residual mode: control steps of slack on top of what a task's reference needs (see episode_length)."""
+    """Control steps of slack on top of what a task needs (see episode_length)."""
     u: int = DEFAULT_U
     """Consecutive control steps both objects must stay within ε_succ of their reference to end stage 1."""
     f: int | None = None
@@ -95,6 +99,8 @@ class EnvConfig:
             raise ValueError(f"EnvConfig.reference_start_share must be in [0, 1], got {self.reference_start_share}")
         if self.episode_length < 1:
             raise ValueError(f"EnvConfig.episode_length must be >= 1, got {self.episode_length}")
+        if self.approach_steps is not None and self.approach_steps < 0:
+            raise ValueError(f"EnvConfig.approach_steps must be >= 0 or None, got {self.approach_steps}")
         for name in ("hand_smoothing", "wrist_smoothing"):
             if not 0.0 < getattr(self, name) <= 1.0:
                 raise ValueError(f"EnvConfig.{name} must be in (0, 1], got {getattr(self, name)}")
@@ -117,6 +123,12 @@ def apply_overrides(config: EnvConfig, overrides: Mapping[str, Any]) -> EnvConfi
         if target is None or not hasattr(target, name):
             raise ValueError(f"env override '{key}': EnvConfig has no such field")
         current = getattr(target, name)
+        declared = next(f.type for f in fields(target) if f.name == name)
+        if (value is None or isinstance(value, str) and value.lower() == "none") and "None" in str(declared):
+            setattr(target, name, None)
+            continue
+        if current is None and "int" in str(declared):
+            current = 0  # an unset optional count: coerce like an int
         scalar = isinstance(current, int | float | str) and not isinstance(current, bool)
         setattr(target, name, type(current)(value) if scalar else value)
     config.__post_init__()

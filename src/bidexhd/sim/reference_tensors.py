@@ -72,9 +72,10 @@ def reference_joints(ref: ReferenceTensors, step: Tensor, reach_step: Tensor, st
     return torch.where(both(stage2)[:, None], second, first)
 
 
-def needed_steps(ref: ReferenceTensors, frequency: Tensor, track_length: Tensor, u: int) -> Tensor:
-    """(N,) control steps an env's episode needs: the stage-1 reference, the u-step hold, the tracked segment."""
-    return ref.stage1_length + u + (track_length - 1) * frequency
+def needed_steps(stage1_steps: Tensor | int, frequency: Tensor, track_length: Tensor, u: int) -> Tensor:
+    """(N,) control steps an env's episode needs: stage 1 (the reference's, in residual mode), the u-step hold,
+    the tracked segment at the tracking clock."""
+    return stage1_steps + u + (track_length - 1) * frequency
 
 
 def residual_scales(scale: Sequence[float], embodiment: str) -> np.ndarray:
