@@ -179,8 +179,8 @@ def test_a_segment_longer_than_the_episode_ends_by_finishing_not_by_time_out():
     """The time-out is raised to hold stage 1, the u-step hold and the whole tracked segment (issue 13.5): the knife
     tasks start within ε of x̂_0, so holding still switches to stage 2 after u steps and the episode ends when the
     tracking clock has played the segment, although episode_length (10) is far shorter."""
-    from factories import benchmark_taskset_file
     from bidexhd.tasks.taskset import TaskSet
+    from factories import benchmark_taskset_file
 
     knives = TaskSet.load(benchmark_taskset_file(("lift", "utensil", "shape"), 2, min_group_size_for_test=99))
     ends = {}

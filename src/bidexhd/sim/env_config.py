@@ -124,7 +124,7 @@ def apply_overrides(config: EnvConfig, overrides: Mapping[str, Any]) -> EnvConfi
             raise ValueError(f"env override '{key}': EnvConfig has no such field")
         current = getattr(target, name)
         declared = next(f.type for f in fields(target) if f.name == name)
-        if (value is None or isinstance(value, str) and value.lower() == "none") and "None" in str(declared):
+        if (value is None or (isinstance(value, str) and value.lower() == "none")) and "None" in str(declared):
             setattr(target, name, None)
             continue
         if current is None and "int" in str(declared):
