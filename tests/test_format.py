@@ -85,7 +85,7 @@ def test_missing_mesh(tmp_path, demo):
 
 def test_corrupt_file_and_bad_json(tmp_path, demo):
     (tmp_path / "garbage.npz").write_bytes(b"not a zip")
-    with pytest.raises(DemonstrationError, match=r"not a readable \.npz"):
+    with pytest.raises(DemonstrationError, match=r"not a NumPy \.npz archive"):
         load_demonstration(tmp_path / "garbage.npz")
     np.savez(tmp_path / "json.npz", meta=np.array("{broken"), **demo.arrays())
     with pytest.raises(DemonstrationError, match="not valid JSON") as info:
@@ -97,7 +97,7 @@ def test_object_arrays_are_refused_without_unpickling(tmp_path, demo):
     arrays = demo.arrays()
     arrays["tool_pos"] = np.array([object()] * 60, dtype=object)
     np.savez(tmp_path / "pickled.npz", meta=np.array(json.dumps(demo.meta)), **arrays)
-    with pytest.raises(DemonstrationError, match=r"not a readable \.npz"):
+    with pytest.raises(DemonstrationError, match=r"object \(pickled\) array"):
         load_demonstration(tmp_path / "pickled.npz")
 
 

@@ -9,6 +9,7 @@ from bidexhd.algorithms.student_config import ImitationConfig
 from bidexhd.algorithms.teacher_config import TeacherConfig
 from bidexhd.sim.env_config import EnvConfig
 from bidexhd.sim.retarget import RetargetConfig
+from bidexhd.utils.config_checks import check_count, check_counts
 
 
 @dataclass(kw_only=True)
@@ -40,6 +41,9 @@ class BCConfig(ImitationConfig):
         if isinstance(self.retarget, dict):
             self.retarget = RetargetConfig(**self.retarget)
         self.groups = tuple(tuple(g) for g in self.groups)
+        check_counts(self, ("settle_steps", "rollouts"), minimum=0)
+        check_count(self, "batch_size")
+        self.env_config()  # a bad --env override fails here
 
     def env_recipe(self) -> TeacherConfig:
         """The env configuration as the teacher config that produces it (checkpoints carry it for evaluation)."""

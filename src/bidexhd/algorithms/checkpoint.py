@@ -17,8 +17,9 @@ from typing import Any
 import numpy as np
 import torch
 
-FORMAT = "bidexhd-teacher"
-VERSION = 1
+from bidexhd.algorithms.checkpoint_file import FORMAT, VERSION, checked_payload, read_checkpoint_file
+from bidexhd.errors import CheckpointError
+
 _NAME = re.compile(r"iter_(\d+)\.pt$")
 
 
@@ -76,10 +77,9 @@ def save_checkpoint(path: str | Path, modules: dict[str, dict[str, Any]], **fiel
 
 
 def load_checkpoint(path: str | Path) -> dict[str, Any]:
-    payload = torch.load(resolve_checkpoint(path), map_location="cpu", weights_only=True)
-    if payload.get("format") != FORMAT or payload.get("version") != VERSION:
-        raise ValueError(f"{path}: not a {FORMAT} v{VERSION} checkpoint")
-    return payload
+    """The payload of a checkpoint file (or a run directory's latest); CheckpointError names what is wrong."""
+    file = resolve_checkpoint(path)
+    return checked_payload(file, read_checkpoint_file(file))
 
 
 def restore_modules(modules: dict[str, dict[str, Any]], states: dict[str, dict[str, Any]]) -> None:
@@ -87,4 +87,8 @@ def restore_modules(modules: dict[str, dict[str, Any]], states: dict[str, dict[s
         for name, module in named.items():
             if name not in states.get(uid, {}):
                 raise ValueError(f"checkpoint has no '{uid}/{name}' (was it written by another algorithm?)")
-            module.load_state_dict(states[uid][name])
+            try:
+                module.load_state_dict(states[uid][name])
+            except (RuntimeError, KeyError, TypeError, ValueError) as error:  # shapes of another network
+                problem = str(error).splitlines()[0] if str(error) else type(error).__name__
+                raise CheckpointError("checkpoint", f"modules.{uid}.{name}", problem) from None

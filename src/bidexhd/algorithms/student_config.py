@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from bidexhd.sim.student_observations import K_CHOICES
+from bidexhd.utils.config_checks import check_counts, check_number, check_sizes
 
 STUDENT_NETS = {"paper": (1024, 1024, 512, 512, 512, 256, 256), "cpu": (512, 512, 256), "tiny": (32, 32)}
 
@@ -60,6 +61,14 @@ class ImitationConfig:
         if self.loss not in ("mse", "huber"):
             raise ValueError(f"loss '{self.loss}' is not mse or huber")
         self.hidden_sizes = tuple(int(h) for h in self.hidden_sizes)
+        check_counts(self, ("num_points", "num_envs", "iterations"))
+        check_counts(self, ("nthread", "torch_threads"), optional=True)
+        check_counts(self, ("checkpoint_interval", "seed"), minimum=0)
+        check_sizes(self, "hidden_sizes")
+        for name in ("point_noise", "weight_decay", "grad_norm_clip"):
+            check_number(self, name, minimum=0)
+        for name in ("huber_delta", "learning_rate"):
+            check_number(self, name, above=0)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
@@ -93,6 +102,6 @@ class StudentConfig(ImitationConfig):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not 0.0 <= self.expert_probability <= 1.0:
-            raise ValueError(f"expert_probability must be in [0, 1], got {self.expert_probability}")
+        check_counts(self, ("rollouts", "learning_epochs", "mini_batches"))
+        check_number(self, "expert_probability", minimum=0, maximum=1)
         self.teachers = tuple(str(t) for t in self.teachers)

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from bidexhd.sim.env_config import EnvConfig, apply_overrides
+from bidexhd.utils.config_checks import check_counts, check_number, check_sizes
 
 ALGOS = ("ippo", "ppo", "mappo")
 ABLATIONS = {"none": {}, "no-stage1": {"use_stage1": False}, "no-gc": {"use_grasp_centre": False},
@@ -103,6 +104,22 @@ class TeacherConfig:
         if self.ablation not in ABLATIONS:
             raise ValueError(f"ablation '{self.ablation}' is not one of {', '.join(ABLATIONS)}")
         self.group, self.hidden_sizes = tuple(self.group), tuple(int(h) for h in self.hidden_sizes)
+        self._check_ranges()
+
+    def _check_ranges(self) -> None:
+        check_counts(self, ("num_envs", "iterations", "rollouts", "learning_epochs", "mini_batches"))
+        check_counts(self, ("nthread", "torch_threads"), optional=True)
+        check_counts(self, ("checkpoint_interval", "seed"), minimum=0)
+        check_sizes(self, "hidden_sizes")
+        for name in ("init_std", "learning_rate", "desired_kl", "min_lr", "ratio_clip"):
+            check_number(self, name, above=0)
+        check_number(self, "max_lr", minimum=self.min_lr)
+        for name in ("discount", "gae_lambda"):
+            check_number(self, name, minimum=0, maximum=1)
+        for name in ("value_clip", "entropy_loss_scale", "value_loss_scale", "grad_norm_clip"):
+            check_number(self, name, minimum=0)
+        check_number(self, "cpu_budget_minutes", above=0, optional=True)
+        self.env_config()  # a bad --env override fails here, before the task set is read
 
     @property
     def group_name(self) -> str:

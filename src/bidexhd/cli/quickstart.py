@@ -7,8 +7,8 @@ from __future__ import annotations
 import argparse
 import time
 from dataclasses import replace
-from pathlib import Path
 
+from bidexhd.cli.run_dirs import writable_folder
 from bidexhd.reproduce.plan import Stage
 
 
@@ -28,7 +28,7 @@ def run(args: argparse.Namespace) -> int:
     from bidexhd.reproduce.quickstart import BUDGETS, quickstart_config, quickstart_stages
     from bidexhd.reproduce.runners import RUNNERS
 
-    out, budget, start = Path(args.out), BUDGETS[args.budget], time.perf_counter()
+    out, budget, start = writable_folder(args.out), BUDGETS[args.budget], time.perf_counter()
     stages = quickstart_stages(budget, out, args.benchmark)
     check_same_config(out, quickstart_config(budget, out / "tasks.npz"))
     runners = {**RUNNERS, "tasks": build_tasks_stage, "validate": validate_stage}

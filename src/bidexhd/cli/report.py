@@ -23,9 +23,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def report_command(args: argparse.Namespace) -> int:
+    from bidexhd.cli.run_dirs import writable_folder
     from bidexhd.report.build import ReportOptions, build_report
 
-    files = build_report(args.runs, args.out, ReportOptions(title=args.title, budget=args.budget,
+    files = build_report(args.runs, writable_folder(args.out), ReportOptions(title=args.title, budget=args.budget,
                                                             rollouts=args.rollouts,
                                                             show_progress=not args.no_progress))
     print(f"wrote {files.markdown} and {files.html}")

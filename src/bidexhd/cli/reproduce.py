@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 
 from bidexhd.cli.output import parse_group, print_table
+from bidexhd.cli.run_dirs import writable_folder
 from bidexhd.cli.tasks import DEFAULT_TASKSET
 
 
@@ -32,7 +33,7 @@ def reproduce_command(args: argparse.Namespace) -> int:
     from bidexhd.reproduce.runners import RUNNERS
 
     config = preset(args.config, taskset=args.taskset, groups=tuple(args.group) if args.group else None)
-    out = args.out or f"runs/reproduce-{args.config}"
+    out = writable_folder(args.out or f"runs/reproduce-{args.config}")
     stages = build_plan(config, out)
     if args.dry_run:
         print_table(["stage", "kind", "run dir", "done"],

@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from bidexhd.cli import train_student
 from bidexhd.cli.output import parse_group, print_json
+from bidexhd.cli.run_dirs import writable_folder
 from bidexhd.cli.tasks import DEFAULT_TASKSET
 
 
@@ -95,7 +95,8 @@ def teacher_command(args: argparse.Namespace) -> int:
     from bidexhd.algorithms.train_teacher import resume_config, train_teacher
 
     config = config_from_args(args)
-    out = Path(args.out or f"runs/teacher/{config.group_name}-{config.algo}-{config.ablation}-s{config.seed}")
+    default = f"runs/teacher/{config.group_name}-{config.algo}-{config.ablation}-s{config.seed}"
+    out = writable_folder(args.out or default)
     if args.resume:
         saved = resume_config(out, iterations=args.iterations, checkpoint_interval=args.checkpoint_interval,
                               cpu_budget_minutes=args.cpu_budget_minutes)

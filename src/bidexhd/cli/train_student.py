@@ -7,6 +7,7 @@ import os
 from pathlib import Path
 
 from bidexhd.cli.output import parse_group, print_json
+from bidexhd.cli.run_dirs import writable_folder
 from bidexhd.cli.tasks import DEFAULT_TASKSET
 
 
@@ -97,7 +98,7 @@ def student_command(args: argparse.Namespace) -> int:
     from bidexhd.algorithms.train_student import resume_student_config, train_student
 
     config = student_config_from_args(args)
-    out = Path(args.out or f"runs/student/{config.category}-k{config.k_future}-s{config.seed}")
+    out = writable_folder(args.out or f"runs/student/{config.category}-k{config.k_future}-s{config.seed}")
     if args.resume:
         config = _resumed(out, resume_student_config(out, iterations=args.iterations,
                                                      checkpoint_interval=args.checkpoint_interval), config)
@@ -130,7 +131,7 @@ def bc_command(args: argparse.Namespace) -> int:
     from bidexhd.algorithms.train_bc import resume_bc_config, train_bc
 
     config = bc_config_from_args(args)
-    out = Path(args.out or f"runs/bc/{config.category}-k{config.k_future}-s{config.seed}")
+    out = writable_folder(args.out or f"runs/bc/{config.category}-k{config.k_future}-s{config.seed}")
     if args.resume:
         config = _resumed(out, resume_bc_config(out, iterations=args.iterations,
                                                 checkpoint_interval=args.checkpoint_interval), config)

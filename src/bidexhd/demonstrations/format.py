@@ -7,6 +7,7 @@ tool, the left hand the target object. The full specification is docs/data-forma
 from __future__ import annotations
 
 import json
+import numbers
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,7 +16,9 @@ from typing import Any
 import numpy as np
 
 from bidexhd.assets.registry import AssetRegistry, default_registry
+from bidexhd.errors import DemonstrationError
 from bidexhd.utils.cache import atomic_savez
+from bidexhd.utils.npz_problems import unreadable_npz
 
 FINGERTIP_NAMES = ("thumb", "index", "middle", "ring")
 META_KEYS = ("action", "tool", "object", "tool_mesh", "object_mesh", "fps", "source", "sequence",
@@ -38,16 +41,8 @@ OPTIONAL_ARRAY_KEYS: dict[str, tuple[int, ...]] = {
     "right_keypoints21": (21, 3),
 }
 QUAT_TOLERANCE = 1e-3
-
-
-class DemonstrationError(ValueError):
-    """A demonstration file is unusable; names the file and the offending field."""
-
-    def __init__(self, path: str | Path, field_name: str, problem: str):
-        self.path = str(path)
-        self.field = field_name
-        self.problem = problem
-        super().__init__(f"{self.path}: field '{field_name}': {problem}")
+MAX_POSITION = 100.0
+"""Metres: any coordinate this large is a unit or corruption error, not a table-top demonstration."""
 
 
 @dataclass
@@ -102,10 +97,9 @@ def _check_meta(path: str | Path, meta: Any) -> None:
     for key in META_KEYS:
         if key not in meta:
             raise DemonstrationError(path, f"meta.{key}", "missing")
-    try:
-        fps = float(meta["fps"])
-    except (TypeError, ValueError):
-        raise DemonstrationError(path, "meta.fps", f"not a number: {meta['fps']!r}") from None
+    fps = meta["fps"]
+    if isinstance(fps, bool) or not isinstance(fps, numbers.Real):
+        raise DemonstrationError(path, "meta.fps", f"not a number: {fps!r}")
     if not np.isfinite(fps) or fps <= 0:
         raise DemonstrationError(path, "meta.fps", f"must be positive, got {fps}")
     mirrored = meta["mirrored"]
@@ -142,13 +136,17 @@ def validate_fields(
             frame = int(np.argwhere(bad)[0][0])
             raise DemonstrationError(path, key, f"non-finite value (NaN or inf) at frame {frame}")
         if key.endswith("_quat"):
-            norm_error = np.abs(np.linalg.norm(value, axis=-1) - 1.0)
+            norms = np.linalg.norm(value, axis=-1)
+            norm_error = np.abs(norms - 1.0)
             if (norm_error > QUAT_TOLERANCE).any():
                 frame = int(np.argmax(norm_error))
                 raise DemonstrationError(
-                    path, key, f"quaternion at frame {frame} has norm {1 + norm_error[frame]:.4f}, "
-                    f"not 1 ± {QUAT_TOLERANCE}"
+                    path, key, f"quaternion at frame {frame} has norm {norms[frame]:.4f}, expected 1 ± {QUAT_TOLERANCE}"
                 )
+        elif (np.abs(value) >= MAX_POSITION).any():
+            frame = int(np.argwhere(np.abs(value) >= MAX_POSITION)[0][0])
+            raise DemonstrationError(path, key, f"position at frame {frame} is {np.abs(value).max():.3g} m from the "
+                                     f"origin; expected less than {MAX_POSITION:g} m")
     if not num_frames:
         raise DemonstrationError(path, "tool_pos", "has no frames")
     if mesh_resolver is not None:
@@ -168,7 +166,7 @@ def load_demonstration(path: str | Path, registry: AssetRegistry | None = None,
     except FileNotFoundError:
         raise DemonstrationError(path, "<file>", "does not exist") from None
     except Exception as error:  # zip or npy corruption: report, never crash the folder scan
-        raise DemonstrationError(path, "<file>", f"not a readable .npz ({error})") from None
+        raise DemonstrationError(path, "<file>", unreadable_npz(path, error)) from None
     if "meta" not in contents:
         raise DemonstrationError(path, "meta", "missing")
     try:

@@ -17,6 +17,8 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
+from bidexhd.utils.config_checks import check_counts, check_sizes
+
 Group = tuple[str, str, str]
 TEACHER_ROWS = (("ippo", "none"), ("ppo", "none"), ("ippo", "no-stage1"), ("ippo", "no-gc"), ("ippo", "no-bonus"))
 
@@ -78,6 +80,13 @@ class ReproduceConfig:
         self.teacher_rows = tuple(tuple(r) for r in self.teacher_rows)
         for name in ("student_teacher_algos", "k_values", "teacher_net", "student_net", "baselines"):
             setattr(self, name, tuple(getattr(self, name)))
+        check_counts(self, ("teacher_num_envs", "teacher_iterations", "student_num_envs", "student_iterations",
+                            "student_points", "eval_episodes"))
+        check_counts(self, ("teacher_checkpoint_interval", "student_checkpoint_interval", "rollouts", "seed"),
+                     minimum=0)
+        check_counts(self, ("nthread",), optional=True)
+        for name in ("teacher_net", "student_net"):
+            check_sizes(self, name)
         unknown = [a for a in self.student_teacher_algos if (a, "none") not in self.teacher_rows]
         if unknown:
             raise ValueError(f"student_teacher_algos {unknown}: students need the ({unknown[0]}, none) teacher row")

@@ -34,6 +34,7 @@ from bidexhd.sim.stages import StageTracker, tracking_frequency
 from bidexhd.sim.task_tensors import SIDES, build_task_tensors, object_identifiers
 from bidexhd.sim.torch_rotations import quat_rotate
 from bidexhd.tasks.taskset import Task, TaskSet
+from bidexhd.utils.config_checks import require_count
 
 ACTION_SIZE = 22
 
@@ -44,6 +45,8 @@ class BimanualEnv:
     def __init__(self, taskset: TaskSet, num_envs: int, backend: str | None = None, nthread: int | None = None,
                  config: EnvConfig | None = None, tasks: Sequence[Task] | None = None, device: str = "cpu"):
         self.config = config or EnvConfig()
+        require_count("BimanualEnv", "num_envs", num_envs)
+        require_count("BimanualEnv", "nthread", nthread, optional=True)
         self.backend = backend or self.config.backend  # the argument wins over EnvConfig.backend
         if self.backend not in ("cpu", "warp"):
             raise ValueError(f"backend '{self.backend}' is not 'cpu' or 'warp'")

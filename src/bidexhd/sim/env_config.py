@@ -6,6 +6,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 from typing import Any, Literal
 
+from bidexhd.errors import ArgumentError
 from bidexhd.sim.metrics import DEFAULT_THRESHOLDS
 from bidexhd.sim.physics_assist import AssistConfig
 from bidexhd.sim.reference_hands import ReferenceConfig
@@ -13,6 +14,7 @@ from bidexhd.sim.reward import RewardConfig
 from bidexhd.sim.scene import SceneConfig
 from bidexhd.sim.stages import DEFAULT_U
 from bidexhd.sim.warp_config import WarpConfig
+from bidexhd.utils.config_checks import check_count, check_counts, check_number
 
 
 @dataclass(kw_only=True)
@@ -91,13 +93,18 @@ class EnvConfig:
 
     def __post_init__(self) -> None:
         self.assist.__post_init__()
-        if not 0.0 <= self.reference_start_share <= 1.0:
-            raise ValueError(f"EnvConfig.reference_start_share must be in [0, 1], got {self.reference_start_share}")
-        if self.episode_length < 1:
-            raise ValueError(f"EnvConfig.episode_length must be >= 1, got {self.episode_length}")
+        check_number(self, "reference_start_share", minimum=0, maximum=1)
+        check_counts(self, ("episode_length", "u", "max_objects"))
+        check_count(self, "f", optional=True)
+        check_counts(self, ("episode_margin", "seed"), minimum=0)
         for name in ("hand_smoothing", "wrist_smoothing"):
-            if not 0.0 < getattr(self, name) <= 1.0:
-                raise ValueError(f"EnvConfig.{name} must be in (0, 1], got {getattr(self, name)}")
+            check_number(self, name, above=0, maximum=1)
+        for name in ("delta_scale", "velocity_scale", "fall_depth", "max_object_distance"):
+            check_number(self, name, above=0)
+        check_number(self, "object_noise", minimum=0)
+        if not self.thresholds or any(isinstance(t, bool) or not isinstance(t, int | float) or not t > 0
+                                      for t in self.thresholds):
+            raise ArgumentError("EnvConfig", "thresholds", f"must be positive distances, got {self.thresholds!r}")
 
 
 def without_training_aids(config: EnvConfig, **changes: Any) -> EnvConfig:

@@ -15,8 +15,11 @@ from typing import Any
 
 import numpy as np
 
+from bidexhd.errors import TaskSetError
 from bidexhd.tasks.object_assets import ObjectAsset
+from bidexhd.tasks.taskset_fields import TaskSetFields
 from bidexhd.utils.cache import atomic_savez
+from bidexhd.utils.npz_problems import unreadable_npz
 
 FORMAT = "bidexhd-taskset"
 FORMAT_VERSION = 1
@@ -29,11 +32,10 @@ TRAJECTORY_KEYS = (
     "left_fingertips", "right_fingertips",
     "left_palm_pos", "left_palm_quat", "right_palm_pos", "right_palm_quat",
 )
+TRAJECTORY_SHAPES = {key: (4, 3) if key.endswith("fingertips") else (4,) if key.endswith("quat") else (3,)
+                     for key in TRAJECTORY_KEYS}
+"""Trailing shape of each trajectory array after its frame axis."""
 CENTRE_KEYS = ("tool_grasp_centre", "object_grasp_centre", "tool_geometric_centre", "object_geometric_centre")
-
-
-class TaskSetError(ValueError):
-    pass
 
 
 @dataclass
@@ -143,30 +145,68 @@ class TaskSet:
             with np.load(path, allow_pickle=False) as data:
                 arrays = {key: data[key] for key in data.files}
         except FileNotFoundError:
-            raise TaskSetError(f"{path}: no such task set (build one with `bidexhd tasks build`)") from None
+            raise TaskSetError(path, "<file>", "no such task set (build one with `bidexhd tasks build`)") from None
         except Exception as error:
-            raise TaskSetError(f"{path}: not a readable task set ({error})") from None
-        manifest = json.loads(str(arrays.pop("manifest", "{}")))
-        if manifest.get("format") != FORMAT or manifest.get("version") != FORMAT_VERSION:
-            raise TaskSetError(f"{path}: field 'manifest.format': not a {FORMAT} v{FORMAT_VERSION} file")
+            raise TaskSetError(path, "<file>", unreadable_npz(path, error)) from None
+        fields = TaskSetFields(path, arrays)
+        manifest = _manifest(fields)
         assets = {}
-        for j, meta in enumerate(manifest["assets"]):
-            assets[meta["mesh_id"]] = ObjectAsset(
-                mesh_id=meta["mesh_id"], category=meta["category"], mass=meta["mass"],
-                mass_rule=meta["mass_rule"], decomposition=meta["decomposition"],
-                convex_pieces=[arrays[f"asset{j}.piece{k}"] for k in range(meta["num_pieces"])],
-                **{key: arrays[f"asset{j}.{key}"]
-                   for key in ("visual_vertices", "visual_faces", "surface_points", "grasp_samples")},
-            )
-        tasks = []
-        for i, s in enumerate(manifest["tasks"]):
-            tasks.append(Task(
-                task_id=s["task_id"], triplet=tuple(s["triplet"]), group=tuple(s["group"]), split=s["split"],
-                source=s["source"], sequence=s["sequence"], fps=s["fps"], tool_mesh=s["tool_mesh"],
-                object_mesh=s["object_mesh"], reference=s["reference"], end=s["end"],
-                reference_rule=s["reference_rule"], offset=arrays[f"task{i}.offset"],
-                trajectory={key: arrays[f"task{i}.{key}"] for key in TRAJECTORY_KEYS},
-                centres={key: arrays[f"task{i}.{key}"] for key in CENTRE_KEYS},
-                valid=s["valid"], invalid_reason=s["invalid_reason"],
-            ))
-        return cls(manifest["name"], tasks, assets, manifest["config"], manifest["rejected"])
+        for j, meta in enumerate(fields.value(manifest, "manifest.assets", list)):
+            asset = _asset(fields, j, meta)
+            assets[asset.mesh_id] = asset
+        tasks = [_task(fields, i, scalars, assets)
+                 for i, scalars in enumerate(fields.value(manifest, "manifest.tasks", list))]
+        return cls(fields.value(manifest, "manifest.name", str), tasks, assets,
+                   fields.value(manifest, "manifest.config", dict), fields.value(manifest, "manifest.rejected", list))
+
+
+def _manifest(fields: TaskSetFields) -> dict[str, Any]:
+    if "manifest" not in fields.arrays:
+        raise TaskSetError(fields.path, "manifest", "array missing (not a task-set file)")
+    try:
+        manifest = json.loads(str(fields.arrays["manifest"]))
+    except json.JSONDecodeError as error:
+        raise TaskSetError(fields.path, "manifest", f"not valid JSON ({error})") from None
+    if not isinstance(manifest, dict) or manifest.get("format") != FORMAT or manifest.get("version") != FORMAT_VERSION:
+        raise TaskSetError(fields.path, "manifest.format", f"not a {FORMAT} v{FORMAT_VERSION} file")
+    return manifest
+
+
+def _asset(fields: TaskSetFields, j: int, meta: Any) -> ObjectAsset:
+    name = f"manifest.assets[{j}]"
+    pieces = fields.value(meta, f"{name}.num_pieces", int)
+    return ObjectAsset(
+        mesh_id=fields.value(meta, f"{name}.mesh_id", str), category=fields.value(meta, f"{name}.category", str),
+        mass=fields.value(meta, f"{name}.mass", float), mass_rule=fields.value(meta, f"{name}.mass_rule", str),
+        decomposition=fields.value(meta, f"{name}.decomposition", str),
+        convex_pieces=[fields.array(f"asset{j}.piece{k}", (None, 3)) for k in range(pieces)],
+        visual_vertices=fields.array(f"asset{j}.visual_vertices", (None, 3)),
+        visual_faces=fields.array(f"asset{j}.visual_faces", (None, 3), integer=True),
+        surface_points=fields.array(f"asset{j}.surface_points", (None, 3)),
+        grasp_samples=fields.array(f"asset{j}.grasp_samples", (None, 3)),
+    )
+
+
+def _task(fields: TaskSetFields, i: int, s: Any, assets: dict[str, ObjectAsset]) -> Task:
+    name = f"manifest.tasks[{i}]"
+    frames = fields.array(f"task{i}.tool_pos", (None, 3)).shape[0]
+    trajectory = {key: fields.array(f"task{i}.{key}", (frames, *TRAJECTORY_SHAPES[key])) for key in TRAJECTORY_KEYS}
+    reference, end = fields.value(s, f"{name}.reference", int), fields.value(s, f"{name}.end", int)
+    if not 0 <= reference <= end < frames:
+        raise TaskSetError(fields.path, f"{name}.end", f"key frames {reference}..{end} do not fit {frames} frames")
+    split = fields.value(s, f"{name}.split", str)
+    if split not in (*SPLITS, EXCLUDED):
+        raise TaskSetError(fields.path, f"{name}.split", f"'{split}' is not one of {', '.join((*SPLITS, EXCLUDED))}")
+    meshes = {role: fields.value(s, f"{name}.{role}_mesh", str) for role in ("tool", "object")}
+    for role, mesh_id in meshes.items():
+        if mesh_id not in assets:
+            raise TaskSetError(fields.path, f"{name}.{role}_mesh", f"'{mesh_id}' has no asset in this file")
+    return Task(
+        task_id=fields.value(s, f"{name}.task_id", str), triplet=fields.triple(s, f"{name}.triplet"),
+        group=fields.triple(s, f"{name}.group"), split=split, source=fields.value(s, f"{name}.source", str),
+        sequence=fields.value(s, f"{name}.sequence", str), fps=fields.value(s, f"{name}.fps", float),
+        tool_mesh=meshes["tool"], object_mesh=meshes["object"], reference=reference, end=end,
+        reference_rule=fields.value(s, f"{name}.reference_rule", str), offset=fields.array(f"task{i}.offset", (3,)),
+        trajectory=trajectory, centres={key: fields.array(f"task{i}.{key}", (3,)) for key in CENTRE_KEYS},
+        valid=fields.value(s, f"{name}.valid", bool), invalid_reason=fields.value(s, f"{name}.invalid_reason", str),
+    )
