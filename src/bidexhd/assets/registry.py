@@ -124,7 +124,10 @@ class AssetRegistry:
 
 
 def _load_trimesh(path: Path) -> trimesh.Trimesh:
-    loaded = trimesh.load(path, force="mesh", process=False)
+    try:
+        loaded = trimesh.load(path, force="mesh", process=False)
+    except Exception as error:  # trimesh raises ValueError, KeyError, IndexError, ... for files it cannot parse
+        raise UnknownMeshError(f"{path}: not a mesh file trimesh can read ({type(error).__name__}: {error})") from None
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
         raise UnknownMeshError(f"{path}: not a triangle mesh")
     return loaded

@@ -8,6 +8,7 @@ from pathlib import Path
 from bidexhd.assets.registry import AssetRegistry
 from bidexhd.demonstrations.folder import load_folder
 from bidexhd.demonstrations.format import Demonstration
+from bidexhd.errors import DemonstrationError
 
 SOURCES = ("benchmark", "procedural", "taco", "folder")
 
@@ -54,5 +55,9 @@ def load_source(source: str, options: SourceOptions, registry: AssetRegistry,
         if not options.folder:
             raise ValueError("source 'folder' needs --folder DIR")
         report = load_folder(options.folder, registry)
+        if not report.demonstrations:
+            problem = (f"all {len(report.errors)} demonstration(s) rejected; first: {report.errors[0]}"
+                       if report.errors else "no demonstration .npz files")
+            raise DemonstrationError(options.folder, "--folder", problem)
         return Path(options.folder).name, report.demonstrations, [str(e) for e in report.errors]
     raise ValueError(f"unknown source '{source}' (choose from {', '.join(SOURCES)})")

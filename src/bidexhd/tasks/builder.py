@@ -8,6 +8,7 @@ import numpy as np
 
 from bidexhd.assets.registry import AssetRegistry, UnknownMeshError
 from bidexhd.demonstrations.format import Demonstration
+from bidexhd.errors import TaskSetError
 from bidexhd.tasks.config import TaskBuildConfig
 from bidexhd.tasks.grasp_centre import geometric_centre, grasp_centre
 from bidexhd.tasks.keyframes import find_key_frames
@@ -68,20 +69,27 @@ def build_taskset(demos: Iterable[Demonstration], name: str, registry: AssetRegi
                    key=lambda d: (group_key(d), sequence_order(d)))
     rejected = list(rejected)
     assets: dict[str, ObjectAsset] = {}
+    broken: dict[str, str] = {}
     mesh_ids = sorted({d.meta[k] for d in demos for k in ("tool_mesh", "object_mesh")})
     for mesh_id in progress(mesh_ids, "object assets", show_progress):
         try:
             assets[mesh_id] = build_object_asset(mesh_id, registry, config)
-        except UnknownMeshError as error:
-            rejected.append(f"mesh {mesh_id}: {error}")
+        except (UnknownMeshError, ValueError) as error:  # one bad mesh rejects its demonstrations, not the build
+            broken[mesh_id] = str(error)
     tasks: list[Task] = []
     for demo in progress(demos, "building tasks", show_progress):
         try:
-            if demo.meta["tool_mesh"] not in assets or demo.meta["object_mesh"] not in assets:
-                raise TaskRejected(f"{demo.path}: an object asset could not be built")
+            for key in ("tool_mesh", "object_mesh"):
+                if demo.meta[key] in broken:
+                    raise TaskRejected(f"{demo.path}: field 'meta.{key}': mesh '{demo.meta[key]}' cannot be "
+                                       f"built ({broken[demo.meta[key]]})")
             tasks.append(build_task(demo, assets, config))
         except TaskRejected as error:
             rejected.append(str(error))
+    if not tasks:
+        reasons = f"; first: {rejected[0]}" if rejected else ""
+        raise TaskSetError(name, "<demonstrations>", f"no task could be built ({len(rejected)} demonstration(s) "
+                           f"rejected{reasons})")
     assign_all_splits(tasks, config)  # tasks are in (group, sequence) order
     used = {m for t in tasks for m in (t.tool_mesh, t.object_mesh)}
     return TaskSet(name, tasks, {k: v for k, v in assets.items() if k in used}, config.to_dict(), rejected)
