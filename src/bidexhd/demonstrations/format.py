@@ -23,6 +23,7 @@ from bidexhd.utils.npz_problems import unreadable_npz
 FINGERTIP_NAMES = ("thumb", "index", "middle", "ring")
 META_KEYS = ("action", "tool", "object", "tool_mesh", "object_mesh", "fps", "source", "sequence",
              "mirrored", "license")
+TEXT_META_KEYS = ("action", "tool", "object", "tool_mesh", "object_mesh", "source", "sequence", "license")
 # key -> trailing shape after the frame axis
 ARRAY_KEYS: dict[str, tuple[int, ...]] = {
     "tool_pos": (3,),
@@ -102,8 +103,12 @@ def _check_meta(path: str | Path, meta: Any) -> None:
         raise DemonstrationError(path, "meta.fps", f"not a number: {fps!r}")
     if not np.isfinite(fps) or fps <= 0:
         raise DemonstrationError(path, "meta.fps", f"must be positive, got {fps}")
+    for key in TEXT_META_KEYS:
+        if not isinstance(meta[key], str) or not meta[key]:
+            raise DemonstrationError(path, f"meta.{key}", f"must be a non-empty string, got {meta[key]!r}")
     mirrored = meta["mirrored"]
-    if not isinstance(mirrored, dict) or set(mirrored) != {"left", "right"}:
+    if (not isinstance(mirrored, dict) or set(mirrored) != {"left", "right"}
+            or not all(isinstance(v, bool) for v in mirrored.values())):
         raise DemonstrationError(path, "meta.mirrored", "must map 'left' and 'right' to booleans")
 
 

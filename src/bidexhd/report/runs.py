@@ -145,14 +145,22 @@ def _config_action_mode(config: dict[str, Any]) -> str | None:
 
 def read_metrics(path: Path) -> dict[str, list[float]]:
     """metrics.csv by column; empty cells (no finished episode yet) are NaN."""
-    with path.open(newline="") as f:
-        rows = list(csv.DictReader(f))
-    columns: dict[str, list[float]] = {key: [] for key in (rows[0] if rows else {})}
+    try:
+        with path.open(newline="") as f:
+            reader = csv.DictReader(f)
+            header, rows = reader.fieldnames or [], list(reader)
+    except (UnicodeDecodeError, csv.Error) as error:  # a flipped byte, NUL padding after a power cut
+        raise ReportInputError(f"{path}: not a readable CSV file ({error})") from None
+    missing = [key for key in ("iteration", "env_steps") if key not in header]
+    if missing:
+        raise ReportInputError(f"{path}: the header has no column '{missing[0]}'")
+    columns: dict[str, list[float]] = {key: [] for key in header}
     for line, row in enumerate(rows, start=2):
         for key, text in row.items():
             try:
-                columns[key].append(float(text) if text else math.nan)
-            except (TypeError, ValueError):
+                value = float(text) if text else math.nan
+                columns[key].append(value)
+            except (TypeError, ValueError, KeyError):  # KeyError: a line with more cells than the header
                 raise ReportInputError(f"{path}: line {line}, column '{key}': {text!r} is not a number") from None
     return columns
 
