@@ -26,8 +26,14 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    from bidexhd.sim.mujoco_warnings import MujocoWarnings
+
     try:
-        return int(args.handler(args) or 0)
+        with MujocoWarnings() as warnings:  # no MUJOCO_LOG.TXT in the cwd, no stderr line per blow-up
+            code = int(args.handler(args) or 0)
+        if warnings.count:
+            print(f"bidexhd: {warnings.summary()}", file=sys.stderr)
+        return code
     except Exception as error:  # KeyboardInterrupt is no Exception: Ctrl-C keeps Python's own handling
         if args.debug or os.environ.get(DEBUG_ENV, "") not in ("", "0"):
             raise

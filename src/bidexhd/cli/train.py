@@ -8,6 +8,7 @@ from bidexhd.cli import train_student
 from bidexhd.cli.output import parse_group, print_json
 from bidexhd.cli.run_dirs import writable_folder
 from bidexhd.cli.tasks import DEFAULT_TASKSET
+from bidexhd.sim.mujoco_warnings import MujocoWarnings
 
 
 def parse_net(text: str, presets: dict[str, tuple[int, ...]] | None = None) -> tuple[int, ...]:
@@ -106,7 +107,10 @@ def teacher_command(args: argparse.Namespace) -> int:
             config = saved
             print(f"resuming {out} ({config.algo}, group {config.group}); options other than --iterations, "
                   "--checkpoint-interval and --cpu-budget-minutes come from the checkpoint")
-    result = train_teacher(config, out, resume=args.resume, show_progress=not args.no_progress)
+    with MujocoWarnings(out / "mujoco.log") as warnings:
+        result = train_teacher(config, out, resume=args.resume, show_progress=not args.no_progress)
+    if warnings.count:
+        print(warnings.summary())
     if not rank.is_main:  # rank 0 reports for the whole run
         return 130 if result.interrupted else 0
     summary = {"run_dir": str(result.run_dir), "checkpoint": str(result.checkpoint), "iteration": result.iteration,
