@@ -133,6 +133,29 @@ def fuzz_folder(original: Path) -> Path:
     return folder
 
 
+def byte_damaged_copy(original: Path, damage: Callable[[bytes], bytes]) -> tuple[Path, Path]:
+    """(fuzz folder, the damaged copy of `original` in it)."""
+    folder = fuzz_folder(original)
+    path = folder / original.name
+    path.write_bytes(damage(original.read_bytes()))
+    return folder, path
+
+
+def npz_damaged_copy(original: Path, change: Callable[[dict[str, np.ndarray]], None]) -> tuple[Path, Path]:
+    """(fuzz folder, a copy of the .npz `original` in it whose arrays `change` edited in place)."""
+    folder = fuzz_folder(original)
+    path = folder / original.name
+    with np.load(original) as data:
+        arrays = {k: data[k] for k in data.files}
+    change(arrays)
+    np.savez(path, **arrays)
+    return folder, path
+
+
+def damage_json_array(arrays: dict[str, np.ndarray], key: str, damage: Callable[[object], object]) -> None:
+    arrays[key] = np.array(json.dumps(damage(json.loads(str(arrays[key])))))
+
+
 def run_cli(argv: list[str]) -> tuple[int, str]:
     out, err = io.StringIO(), io.StringIO()
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
@@ -172,30 +195,14 @@ def check_demonstration(folder: Path, path: Path, original: Path) -> None:
     assert digests(folder) == before
 
 
-@FUZZ
-@given(damage=byte_damage())
-def test_fuzz_demonstration_bytes(demo_file, damage):
-    folder = fuzz_folder(demo_file)
-    path = folder / demo_file.name
-    path.write_bytes(damage(demo_file.read_bytes()))
-    check_demonstration(folder, path, demo_file)
-
-
 DEMO_KEYS = ["tool_pos", "object_quat", "left_fingertips", "right_wrist_quat", "meta"]
 
 
 @FUZZ
 @given(damage=array_damage(DEMO_KEYS), meta_damage=st.none() | json_damage())
 def test_fuzz_demonstration_arrays(demo_file, damage, meta_damage):
-    folder = fuzz_folder(demo_file)
-    path = folder / demo_file.name
-    with np.load(demo_file) as data:
-        arrays = {k: data[k] for k in data.files}
-    if meta_damage is not None:
-        arrays["meta"] = np.array(json.dumps(meta_damage(json.loads(str(arrays["meta"])))))
-    else:
-        damage(arrays)
-    np.savez(path, **arrays)
+    change = damage if meta_damage is None else lambda arrays: damage_json_array(arrays, "meta", meta_damage)
+    folder, path = npz_damaged_copy(demo_file, change)
     check_demonstration(folder, path, demo_file)
 
 
@@ -222,27 +229,15 @@ def check_taskset(folder: Path, path: Path, original: Path) -> None:
 
 
 @FUZZ
-@given(damage=byte_damage())
-def test_fuzz_taskset_bytes(taskset_file, damage):
-    folder = fuzz_folder(taskset_file)
-    path = folder / taskset_file.name
-    path.write_bytes(damage(taskset_file.read_bytes()))
-    check_taskset(folder, path, taskset_file)
-
-
-@FUZZ
 @given(data=st.data())
 def test_fuzz_taskset_arrays_and_manifest(taskset_file, data):
-    folder = fuzz_folder(taskset_file)
-    path = folder / taskset_file.name
     with np.load(taskset_file) as archive:
-        arrays = {k: archive[k] for k in archive.files}
+        keys = sorted(archive.files)
     if data.draw(st.booleans(), label="manifest"):
         damage = data.draw(json_damage(), label="json damage")
-        arrays["manifest"] = np.array(json.dumps(damage(json.loads(str(arrays["manifest"])))))
+        folder, path = npz_damaged_copy(taskset_file, lambda arrays: damage_json_array(arrays, "manifest", damage))
     else:
-        data.draw(array_damage(sorted(arrays)), label="array damage")(arrays)
-    np.savez(path, **arrays)
+        folder, path = npz_damaged_copy(taskset_file, data.draw(array_damage(keys), label="array damage"))
     check_taskset(folder, path, taskset_file)
 
 
@@ -268,25 +263,27 @@ def read_checkpoint_like_evaluate(path: Path) -> dict[str, dict[str, torch.nn.Mo
     return modules
 
 
-def check_checkpoint(folder: Path, path: Path) -> None:
+def check_checkpoint(folder: Path, path: Path, original: Path) -> None:
     before = digests(folder)
     try:
         restored = read_checkpoint_like_evaluate(path)
     except Exception as error:
-        assert_loader_error(error, path) if "modules." not in str(error) else assert_loader_error(error, "checkpoint")
+        # restore_modules sees states, not the file: its errors name the checkpoint's field alone
+        assert_loader_error(error, "checkpoint" if "modules." in str(error) else path)
     else:  # recovery: the bytes that changed carried no data
         for key, value in tiny_modules()["agent"]["policy"].state_dict().items():
             assert torch.equal(restored["agent"]["policy"].state_dict()[key], value)
     assert digests(folder) == before
 
 
-@FUZZ
+@pytest.mark.parametrize(("fixture", "check"), [("demo_file", check_demonstration), ("taskset_file", check_taskset),
+                                                 ("checkpoint_file", check_checkpoint)])
+@settings(FUZZ, suppress_health_check=[*FUZZ.suppress_health_check, HealthCheck.function_scoped_fixture])
 @given(damage=byte_damage())
-def test_fuzz_checkpoint_bytes(checkpoint_file, damage):
-    folder = fuzz_folder(checkpoint_file)
-    path = folder / checkpoint_file.name
-    path.write_bytes(damage(checkpoint_file.read_bytes()))
-    check_checkpoint(folder, path)
+def test_fuzz_file_bytes(request, fixture, check, damage):
+    original = request.getfixturevalue(fixture)
+    folder, path = byte_damaged_copy(original, damage)
+    check(folder, path, original)
 
 
 @FUZZ
@@ -306,7 +303,7 @@ def test_fuzz_checkpoint_payload(checkpoint_file, key, kind):
     else:
         payload[key] = [1, 2] if kind == "wrong_type" else "x"
     torch.save(payload, path)
-    check_checkpoint(folder, path)
+    check_checkpoint(folder, path, checkpoint_file)
 
 
 # --- metrics.csv ---------------------------------------------------------------------------------------------
@@ -325,11 +322,8 @@ def metrics_file(tmp_path_factory) -> Path:
 def test_fuzz_metrics_csv(metrics_file, damage):
     """`bidexhd report` reads metrics.csv with read_metrics: a damaged file is a one-line error naming it, or it
     reads with every row before the damage intact (a torn line's missing cells are NaN)."""
-    folder = fuzz_folder(metrics_file)
-    path = folder / metrics_file.name
-    original = metrics_file.read_bytes()
-    damaged = damage(original)
-    path.write_bytes(damaged)
+    folder, path = byte_damaged_copy(metrics_file, damage)
+    original, damaged = metrics_file.read_bytes(), path.read_bytes()
     first_change = next((i for i, (a, b) in enumerate(zip(original, damaged, strict=False)) if a != b), len(damaged))
     intact_rows = max(original[:first_change].count(b"\n") - 1, 0)  # whole data lines before the damage
     before = digests(folder)
