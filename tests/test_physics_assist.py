@@ -29,7 +29,7 @@ def test_scales_go_linearly_to_the_true_physics():
     assert assist.scales(10) == assist.scales(10_000) == (1.0, 1.0)
     assert AssistConfig(gravity=0.0, steps=0).scales(0) == (1.0, 1.0)  # steps 0: off
     for bad in ({"gravity": -0.1}, {"gravity": 1.5}, {"friction": 0.5}, {"steps": -1}):
-        with pytest.raises(ValueError, match="assist"):
+        with pytest.raises(ValueError, match="AssistConfig"):
             AssistConfig(**bad)
 
 

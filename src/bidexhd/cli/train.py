@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from bidexhd.cli import train_student
 from bidexhd.cli.output import parse_group, print_json
+from bidexhd.cli.run_dirs import writable_folder
 from bidexhd.cli.tasks import DEFAULT_TASKSET
+from bidexhd.sim.mujoco_warnings import MujocoWarnings
 
 
 def parse_net(text: str, presets: dict[str, tuple[int, ...]] | None = None) -> tuple[int, ...]:
@@ -95,7 +96,8 @@ def teacher_command(args: argparse.Namespace) -> int:
     from bidexhd.algorithms.train_teacher import resume_config, train_teacher
 
     config = config_from_args(args)
-    out = Path(args.out or f"runs/teacher/{config.group_name}-{config.algo}-{config.ablation}-s{config.seed}")
+    default = f"runs/teacher/{config.group_name}-{config.algo}-{config.ablation}-s{config.seed}"
+    out = writable_folder(args.out or default)
     if args.resume:
         saved = resume_config(out, iterations=args.iterations, checkpoint_interval=args.checkpoint_interval,
                               cpu_budget_minutes=args.cpu_budget_minutes)
@@ -105,7 +107,10 @@ def teacher_command(args: argparse.Namespace) -> int:
             config = saved
             print(f"resuming {out} ({config.algo}, group {config.group}); options other than --iterations, "
                   "--checkpoint-interval and --cpu-budget-minutes come from the checkpoint")
-    result = train_teacher(config, out, resume=args.resume, show_progress=not args.no_progress)
+    with MujocoWarnings(out / "mujoco.log") as warnings:
+        result = train_teacher(config, out, resume=args.resume, show_progress=not args.no_progress)
+    if warnings.count:
+        print(warnings.summary())
     if not rank.is_main:  # rank 0 reports for the whole run
         return 130 if result.interrupted else 0
     summary = {"run_dir": str(result.run_dir), "checkpoint": str(result.checkpoint), "iteration": result.iteration,

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from bidexhd.utils.config_checks import check_count, check_number
+
 
 @dataclass(kw_only=True)
 class AssistConfig:
@@ -18,12 +20,9 @@ class AssistConfig:
     """Control steps of each env over which both scales go linearly to 1; 0 switches the assist off."""
 
     def __post_init__(self) -> None:
-        if not 0.0 <= self.gravity <= 1.0:
-            raise ValueError(f"EnvConfig.assist.gravity must be in [0, 1], got {self.gravity}")
-        if self.friction < 1.0:
-            raise ValueError(f"EnvConfig.assist.friction must be >= 1, got {self.friction}")
-        if self.steps < 0:
-            raise ValueError(f"EnvConfig.assist.steps must be >= 0, got {self.steps}")
+        check_number(self, "gravity", minimum=0, maximum=1)
+        check_number(self, "friction", minimum=1)
+        check_count(self, "steps", minimum=0)
 
     @property
     def active(self) -> bool:
