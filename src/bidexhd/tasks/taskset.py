@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from bidexhd.tasks.object_assets import ObjectAsset
-from bidexhd.utils.cache import atomic_savez
+from bidexhd.utils.cache import atomic_savez, digest
 
 FORMAT = "bidexhd-taskset"
 FORMAT_VERSION = 1
@@ -112,7 +112,8 @@ class TaskSet:
             counts.setdefault(t.group, Counter())[t.split] += 1
         return counts
 
-    def save(self, path: str | Path) -> Path:
+    def _contents(self) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+        """(manifest, arrays): exactly what `save` writes."""
         arrays: dict[str, np.ndarray] = {}
         asset_ids = sorted(self.assets)
         assets_meta = []
@@ -134,7 +135,17 @@ class TaskSet:
         manifest = {"format": FORMAT, "version": FORMAT_VERSION, "name": self.name, "config": self.config,
                     "rejected": self.rejected, "tasks": [t.scalars() for t in self.tasks],
                     "assets": assets_meta}
+        return manifest, arrays
+
+    def save(self, path: str | Path) -> Path:
+        manifest, arrays = self._contents()
         return atomic_savez(Path(path), manifest=np.array(json.dumps(manifest)), **arrays)
+
+    def content_hash(self) -> str:
+        """Hash of everything `save` writes (not the file's bytes, which depend on compression): two task sets
+        with the same hash have the same tasks, splits and meshes. Recordings store it to refuse another set."""
+        manifest, arrays = self._contents()
+        return digest(manifest, *(item for key in sorted(arrays) for item in (key, np.asarray(arrays[key]))))
 
     @classmethod
     def load(cls, path: str | Path) -> TaskSet:
