@@ -99,7 +99,7 @@ def record_rollout(policy: RolloutPolicy, taskset_path: str | Path, task_id: str
         env.close()
     arrays = {key: np.stack([f[key] for f in frames], axis=1) for key in frames[0]}
     last = lengths - 1  # padding: each episode's last real frame repeated
-    for key, values in arrays.items():
+    for values in arrays.values():
         for e, end in enumerate(last):
             values[e, end + 1:] = values[e, end]
     arrays["lengths"] = lengths.astype(np.int32)

@@ -6,14 +6,14 @@ import argparse
 import sys
 
 from bidexhd import __version__
-from bidexhd.cli import bench, data, evaluate, quickstart, render, report, reproduce, tasks, train
+from bidexhd.cli import bench, data, evaluate, quickstart, render, report, reproduce, rollout, tasks, train, view
 
 
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="bidexhd", description=__doc__.splitlines()[0] if __doc__ else None)
     parser.add_argument("--version", action="version", version=f"bidexhd {__version__}")
     subparsers = parser.add_subparsers(dest="command", required=True)
-    for module in (quickstart, data, tasks, bench, train, evaluate, render, report, reproduce):
+    for module in (quickstart, data, tasks, bench, train, evaluate, rollout, render, view, report, reproduce):
         module.register(subparsers)
     return parser
 

@@ -1,4 +1,5 @@
-"""`bidexhd render`: a video of a task's replay, retargeted robot hands and demonstration objects."""
+"""`bidexhd render`: a video of a task's replay (retargeted robot hands, demonstration objects), or of a recorded
+rollout (`bidexhd rollout`) with its reference trajectory as markers, without simulating again."""
 
 from __future__ import annotations
 
@@ -13,12 +14,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         "render", help="render the replay of one task to a video",
         description="Retarget the task's human hands to the robot and render the kinematic replay (robot at the "
                     "retargeted joints, objects at their demonstration poses) from the workspace camera.")
-    parser.add_argument("--taskset", default=DEFAULT_TASKSET, help="task-set file (.npz)")
-    parser.add_argument("--task", required=True, help="task id as printed by `bidexhd tasks list`")
+    parser.add_argument("--taskset", help=f"task-set file (.npz); default: the rollout's, else {DEFAULT_TASKSET}")
+    parser.add_argument("--task", help="task id as printed by `bidexhd tasks list` (the replay; not with --rollout)")
+    parser.add_argument("--rollout", help="a recording of `bidexhd rollout` (.npz) to render instead of the replay")
+    parser.add_argument("--episode", type=int, default=0, help="with --rollout: which recorded episode")
     parser.add_argument("--out", required=True, help="video file: .mp4 or .gif")
     parser.add_argument("--embodiment", choices=("floating", "arm"), default="floating")
-    parser.add_argument("--width", type=int, default=640)
+    parser.add_argument("--width", type=int, default=640, help="pixels (at least 480 for rollouts people watch)")
     parser.add_argument("--height", type=int, default=480)
+    parser.add_argument("--max-frames", type=int, default=300, help="with --rollout: frames drawn (evenly spaced)")
     parser.add_argument("--fps", type=float, help="frame rate of the video (default: the demonstration's)")
     parser.add_argument("--frames", default=":", help="frame range START:END (END exclusive), e.g. 0:20")
     parser.add_argument("--stride", type=int, default=1, help="render every k-th frame")
@@ -41,6 +45,10 @@ def frame_range(text: str, num_frames: int, stride: int) -> range:
 def render_command(args: argparse.Namespace) -> int:
     if Path(args.out).suffix.lower() not in (".mp4", ".gif"):
         raise ValueError(f"--out {args.out}: unsupported video suffix (use .mp4 or .gif)")
+    if args.rollout:
+        return render_recording(args)
+    if not args.task:
+        raise ValueError("--task is required (or --rollout)")
     import numpy as np
 
     from bidexhd.sim.render import render_frames, write_video
@@ -49,7 +57,7 @@ def render_command(args: argparse.Namespace) -> int:
     from bidexhd.tasks.taskset import TaskSet
     from bidexhd.utils.progress import progress
 
-    taskset = TaskSet.load(args.taskset)
+    taskset = TaskSet.load(args.taskset or DEFAULT_TASKSET)
     task = taskset.task(args.task)
     frames = frame_range(args.frames, task.num_frames, args.stride)
     scene = build_scene(taskset.assets[task.tool_mesh], taskset.assets[task.object_mesh],
@@ -62,4 +70,19 @@ def render_command(args: argparse.Namespace) -> int:
     fps = args.fps or task.fps / args.stride
     path = write_video(images, args.out, fps=fps)
     print(f"{len(images)} frames of {task.task_id} ({args.embodiment}) written to {path}")
+    return 0
+
+
+def render_recording(args: argparse.Namespace) -> int:
+    from bidexhd.algorithms.rollout import Recording
+    from bidexhd.report.rollout_video import render_rollout
+    from bidexhd.tasks.taskset import TaskSet
+
+    if args.task:
+        raise ValueError("--task and --rollout exclude each other: the rollout names its task")
+    recording = Recording.load(args.rollout)
+    taskset_path = args.taskset or recording.manifest["taskset"]
+    video = render_rollout(recording, TaskSet.load(taskset_path), args.out, episode=args.episode, width=args.width,
+                           height=args.height, max_frames=args.max_frames, taskset_path=taskset_path)
+    print(f"{video.frames} frames of {video.caption} written to {video.path} (poster {video.poster})")
     return 0

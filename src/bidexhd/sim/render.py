@@ -88,7 +88,8 @@ def framing_camera(scene: Scene, qpos_sequence: np.ndarray, extra_points: np.nda
                    aspect: float = 4 / 3, azimuth: float = 90.0, elevation: float = -40.0,
                    margin: float = 1.1) -> mujoco.MjvCamera:
     """A free camera from behind the hands (azimuth 90: looking along +y) whose view holds every geom not
-    on the world body (both hands, both objects) at every given qpos, and `extra_points` (N, 3), in an image of width/height `aspect`."""
+    on the world body (both hands, both objects) at every given qpos, and `extra_points` (N, 3), in an image
+    of width / height `aspect`."""
     model, data = scene.model, mujoco.MjData(scene.model)
     drawn = np.flatnonzero(model.geom_bodyid != 0)  # geoms of the hands and objects (the world holds the table)
     points = [] if extra_points is None else [np.asarray(extra_points, dtype=float).reshape(-1, 3)]
