@@ -2,25 +2,26 @@
 
 Order: results first (Table 1's rows that ran beside the paper's numbers, the baselines, one line naming what was
 not run), then the appendix tables, the per-task table, learning curves, rollouts and the runs table.
-Layout of the report folder: report.md (links figures/*.png and media/*.gif), report.html (the same, with
-every image embedded, so it is one self-contained file), figures/, media/.
+Layout of the report folder: report.md (links figures/*.png and media/*.mp4), report.html (the same, with
+every image and video embedded, so it is one self-contained file), figures/, media/.
 """
 
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from bidexhd.report import rows, tables
-from bidexhd.report.cells import SPLIT_NAMES, missing_intervals
+from bidexhd.report.cells import missing_intervals
 from bidexhd.report.consistency import TaskSetInfo, check_comparable, shared_taskset
 from bidexhd.report.curves import plot_curves
-from bidexhd.report.document import Document, Image, Section, Table
+from bidexhd.report.document import Document, Image, Section, Table, Video
 from bidexhd.report.headline import baseline_table, headline_table
 from bidexhd.report.hold import hold_flag_table
 from bidexhd.report.html import to_html
 from bidexhd.report.markdown import to_markdown
+from bidexhd.report.media import RenderOptions
 from bidexhd.report.per_task import per_task_table
 from bidexhd.report.runs import EVALUATION_FILE, Evaluation, ReportInputError, Run, load_runs
 from bidexhd.utils.progress import progress
@@ -33,7 +34,10 @@ class ReportOptions:
     budget: str | None = None
     """A sentence stating the compute budget the runs had (the quickstart states its own); shown first."""
     rollouts: int = 3
-    """Tasks to render a rollout GIF of (of the first Table 1 teacher with a checkpoint); 0: none."""
+    """Tasks to render a rollout video of, for the first Table 1 teacher and the first student with checkpoints;
+    0: none."""
+    rollout_render: RenderOptions = field(default_factory=RenderOptions)
+    """Size and length of those videos."""
     show_progress: bool = True
     """Progress bar over the report's stages."""
 
@@ -61,7 +65,7 @@ def build_report(paths: Sequence[str | Path], out_dir: str | Path, options: Repo
     document = Document(options.title, out_dir)
     steps = [("results", lambda: _results(evals, taskset, options)), ("tables", lambda: _tables(evals)),
              ("per task", lambda: _per_task(evals, taskset)), ("learning curves", lambda: _curves(runs, out_dir)),
-             ("rollouts", lambda: _rollouts(runs, out_dir, options.rollouts)), ("runs", lambda: _runs(runs))]
+             ("rollouts", lambda: _rollouts(runs, out_dir, options)), ("runs", lambda: _runs(runs))]
     for _, make in progress(steps, "report", options.show_progress):
         document.sections += make()
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -160,26 +164,32 @@ def _curves(runs: list[Run], out_dir: Path) -> list[Section]:
     return [Section("Learning curves", [] if images else ["No run has metrics.csv rows."], images=images)]
 
 
-def _rollouts(runs: list[Run], out_dir: Path, count: int) -> list[Section]:
-    if count <= 0:
+def _rollouts(runs: list[Run], out_dir: Path, options: ReportOptions) -> list[Section]:
+    """Videos of the first Table 1 teacher (BiDexHD-IPPO first, then its residual twin) and the first student or
+    BC run that have checkpoints, `options.rollouts` tasks each."""
+    if options.rollouts <= 0:
         return []
-    # BiDexHD-IPPO first (the paper's teacher), then its residual twin
     specs = sorted(rows.TEACHER_ROWS, key=lambda spec: spec.paper != "BiDexHD-IPPO")
-    candidates = [r for spec in specs for r in runs
-                  if spec.matches(r.evaluation) and (r.path / "checkpoints").is_dir()]
-    if not candidates:
-        return [Section("Rollouts", ["No teacher run directory with checkpoints was given: nothing to render."])]
-    from bidexhd.report.media import teacher_rollouts
+    with_checkpoints = [r for r in runs if (r.path / "checkpoints").is_dir()]
+    teachers = [r for spec in specs for r in with_checkpoints if spec.matches(r.evaluation)]
+    students = [r for r in with_checkpoints if r.evaluation.policy in ("student", "bc")]
+    chosen = [*teachers[:1], *students[:1]]
+    if not chosen:
+        return [Section("Rollouts", ["No teacher or student run directory with checkpoints was given: nothing to "
+                                     "render."])]
+    from bidexhd.report.media import checkpoint_rollouts
 
-    run = candidates[0]
-    try:
-        rollouts = teacher_rollouts(run.path, out_dir / "media", count=count)
-    except Exception as error:  # rendering needs EGL; the report is still useful without videos, so say why
-        print(f"warning: rollouts not rendered: {error}")
-        return [Section("Rollouts", [f"Rollouts of {run.name} could not be rendered: {error}"])]
-    images = [Image(r.path, f"{run.name} on {r.task_id} ({SPLIT_NAMES[r.split]}), mean actions, "
-                            f"{r.steps} control steps; this episode: "
-                            + (", ".join(f"{k} = {v:.2f}" for k, v in r.metrics.items() if k.endswith("@0.1"))
-                               or "not finished within the rendered steps")) for r in rollouts]
-    return [Section("Rollouts", [f"Teacher {run.name} (its latest checkpoint), deterministic mean actions."],
-                    images=images)]
+    paragraphs, videos = [], []
+    for index, run in enumerate(chosen):
+        groups = [tuple(g) for g in run.evaluation.groups]
+        try:
+            rollouts = checkpoint_rollouts(run.path, groups, out_dir / "media", count=options.rollouts,
+                                           options=options.rollout_render, prefix=f"rollout{index}")
+        except Exception as error:  # rendering needs EGL; the report is still useful without videos, so say why
+            print(f"warning: rollouts of {run.name} not rendered: {error}")
+            paragraphs.append(f"Rollouts of {run.name} could not be rendered: {error}")
+            continue
+        paragraphs.append(f"{run.name} ({run.evaluation.policy}, its latest checkpoint): deterministic mean actions; "
+                          "markers: the tracked object paths and the current reference pose (green in stage 2).")
+        videos += [Video(r.video, r.poster, f"{run.name}: {r.caption}") for r in rollouts]
+    return [Section("Rollouts", paragraphs, videos=videos)]

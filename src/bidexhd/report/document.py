@@ -24,12 +24,22 @@ class Image:
     caption: str
 
 
+@dataclass(frozen=True)
+class Video:
+    path: Path
+    """The file, inside the report folder (MP4; a GIF is shown as an image)."""
+    poster: Path
+    """A PNG still: shown before playing, and instead of the video where video is not supported."""
+    caption: str
+
+
 @dataclass
 class Section:
     title: str
     paragraphs: list[str] = field(default_factory=list)
     tables: list[Table] = field(default_factory=list)
     images: list[Image] = field(default_factory=list)
+    videos: list[Video] = field(default_factory=list)
 
 
 @dataclass
@@ -46,3 +56,7 @@ class Document:
     @property
     def images(self) -> list[Image]:
         return [i for s in self.sections for i in s.images]
+
+    @property
+    def videos(self) -> list[Video]:
+        return [v for s in self.sections for v in s.videos]

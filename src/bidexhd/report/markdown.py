@@ -14,6 +14,7 @@ def table_markdown(table: Table) -> str:
 
 
 def to_markdown(document: Document) -> str:
+    relative = lambda path: path.relative_to(document.root).as_posix()  # noqa: E731
     parts = [f"# {document.title}"]
     for section in document.sections:
         parts.append(f"## {section.title}")
@@ -21,4 +22,6 @@ def to_markdown(document: Document) -> str:
         parts += [table_markdown(t) for t in section.tables]
         parts += [f"![{image.caption}]({image.path.relative_to(document.root).as_posix()})\n\n*{image.caption}*"
                   for image in section.images]
+        parts += [f"[![{video.caption}]({relative(video.poster)})]({relative(video.path)})\n\n*{video.caption}*"
+                  for video in section.videos]
     return "\n\n".join(parts) + "\n"

@@ -1,9 +1,8 @@
-"""Rollout GIFs of a teacher checkpoint: its mean actions on a few tasks, one env per task, rendered small.
+"""Rollout videos of a checkpoint (teacher, student or BC) for the report: one recorded episode per chosen task.
 
-One env batch runs every chosen task until each has finished its first episode (at most `max_steps`
-control steps); the frames of an env stop at the step its episode ends (the env resets right after).
-Frames are subsampled to at most `max_frames` and drawn at `width`×`height` with the software renderer, so
-a few tasks take seconds on a CPU.
+Each task is recorded with `algorithms/rollout.py` (the policy's mean actions, as evaluation runs it, at most
+`max_steps` control steps) and rendered with `report/rollout_video.py`: the code path of `bidexhd rollout` and
+`bidexhd render --rollout`, so the report shows exactly what those commands give.
 """
 
 from __future__ import annotations
@@ -11,87 +10,60 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-import torch
-
-from bidexhd.algorithms.checkpoint import load_checkpoint, resolve_checkpoint
-from bidexhd.algorithms.teacher_config import TeacherConfig
-from bidexhd.algorithms.teacher_pool import TeacherPool, TeacherRun
-from bidexhd.sim.env import BimanualEnv
 from bidexhd.tasks.taskset import SPLITS, Task, TaskSet
+
+
+@dataclass(frozen=True)
+class RenderOptions:
+    width: int = 480
+    """Video width (px); the fingers need 480 or more."""
+    height: int = 360
+    """Video height (px)."""
+    max_frames: int = 120
+    """Frames drawn per episode (evenly spaced; the video still plays in real time)."""
+    max_steps: int | None = None
+    """Control steps recorded per episode (None: until the episode ends)."""
 
 
 @dataclass(frozen=True)
 class Rollout:
     task_id: str
     split: str
-    path: Path
-    """The GIF."""
-    steps: int
-    metrics: dict[str, float]
-    """The rendered episode's r1/r2 ({} when it had not finished within max_steps)."""
+    video: Path
+    """The MP4 (or a GIF when no H.264 encoder was found)."""
+    poster: Path
+    """A PNG still, shown before the video plays and where video is not supported."""
+    caption: str
+    """Task, split, policy and the episode's r1/r2."""
 
 
-def pick_tasks(taskset: TaskSet, group: tuple[str, str, str], count: int) -> list[Task]:
-    """Up to `count` tasks of the group: the first of each split, then more Train tasks."""
-    by_split = {split: taskset.select(group, split) for split in SPLITS}
+def pick_tasks(taskset: TaskSet, groups: list[tuple[str, str, str]], count: int) -> list[Task]:
+    """Up to `count` tasks of the groups: the first of each split, then more Train tasks."""
+    by_split = {split: [t for g in groups for t in taskset.select(g, split)] for split in SPLITS}
     chosen = [tasks[0] for tasks in by_split.values() if tasks]
     chosen += [t for t in by_split["train"][1:] if t not in chosen]
     return chosen[:count]
 
 
-def teacher_rollouts(checkpoint: str | Path, out_dir: str | Path, *, count: int = 3, taskset: str | Path | None = None,
-                     max_steps: int = 150, max_frames: int = 24, width: int = 192, height: int = 144,
-                     fps: float = 10.0, seed: int = 0) -> list[Rollout]:
-    from bidexhd.sim.render import render_frames, write_video
-    from bidexhd.sim.scene import build_scenes
+def checkpoint_rollouts(checkpoint: str | Path, groups: list[tuple[str, str, str]], out_dir: str | Path, *,
+                        count: int = 3, taskset: str | Path | None = None, options: RenderOptions | None = None,
+                        seed: int = 0, prefix: str = "rollout") -> list[Rollout]:
+    from bidexhd.algorithms.rollout import record_rollout
+    from bidexhd.algorithms.rollout_policy import checkpoint_policy
+    from bidexhd.report.rollout_video import render_rollout
 
-    path = resolve_checkpoint(checkpoint)
-    payload = load_checkpoint(path)
-    if payload.get("policy", "teacher") != "teacher":
-        raise ValueError(f"{path}: field 'policy' is '{payload['policy']}'; rollouts are rendered for teachers")
-    config = TeacherConfig.from_dict(payload["config"])
-    loaded = TaskSet.load(taskset or config.taskset)
-    tasks = pick_tasks(loaded, config.group, count)
+    options = options or RenderOptions()
+    policy = checkpoint_policy(checkpoint, seed)
+    taskset_path = taskset or policy.taskset
+    loaded = TaskSet.load(taskset_path)
+    tasks = pick_tasks(loaded, groups, count)
     if not tasks:
-        raise ValueError(f"{checkpoint}: group {config.group} has no valid task in {taskset or config.taskset}")
-    env_config = config.env_config()
-    env_config.seed = seed
-    env = BimanualEnv(loaded, len(tasks), nthread=1, config=env_config, tasks=tasks, device=config.device)
-    try:
-        qpos, finished, metrics = _run(env, TeacherRun(str(path), path, config, payload["modules"]), max_steps, seed)
-    finally:
-        env.close()
-    scenes = build_scenes(loaded, env_config.scene, tasks)
-    for scene in scenes:
-        scene.model.vis.quality.offsamples = 0  # no multisampling: half the software-rendering time
+        raise ValueError(f"{checkpoint}: groups {groups} have no valid task in {taskset_path}")
     rollouts = []
     for i, task in enumerate(tasks):
-        frames = qpos[: finished[i], i]
-        frames = frames[np.linspace(0, len(frames) - 1, min(max_frames, len(frames))).round().astype(int)]
-        path = Path(out_dir) / f"rollout_{i}_{task.split}.gif"
-        write_video(render_frames(scenes[i], frames, width, height), path, fps=fps)
-        rollouts.append(Rollout(task.task_id, task.split, path, int(finished[i]), metrics[i]))
+        recording = record_rollout(policy, taskset_path, task.task_id, max_steps=options.max_steps, seed=seed)
+        video = render_rollout(recording, loaded, Path(out_dir) / f"{prefix}_{i}_{task.split}.mp4",
+                               width=options.width, height=options.height, max_frames=options.max_frames,
+                               taskset_path=taskset_path)
+        rollouts.append(Rollout(task.task_id, task.split, video.path, video.poster, video.caption))
     return rollouts
-
-
-def _run(env: BimanualEnv, run: TeacherRun, max_steps: int, seed: int) -> tuple[np.ndarray, np.ndarray, list[dict]]:
-    """(qpos (T, N, nq) before each env's episode ended, steps each env ran, each env's episode metrics)."""
-    policy = TeacherPool([run], env).label  # the teacher's clipped mean actions, as evaluation runs them
-    finished = np.full(env.num_envs, max_steps)
-    metrics: list[dict[str, float]] = [{} for _ in range(env.num_envs)]
-    obs, _ = env.reset(seed=seed)
-    frames = [env.physics.qpos.copy()]
-    for step in range(1, max_steps):
-        with torch.no_grad():
-            obs, _, _, _, info = env.step(policy(obs))
-        frames.append(env.physics.qpos.copy())
-        episode = info.get("episode")
-        # one env per task, so an episode's task index is its env's index
-        for row, env_id in enumerate(episode["task_index"].tolist() if episode else []):
-            if finished[env_id] == max_steps:
-                finished[env_id] = step  # this step's frame is already the reset state
-                metrics[env_id] = {k: float(v[row]) for k, v in episode.items() if "@" in k}
-        if (finished < max_steps).all():
-            break
-    return np.stack(frames), finished, metrics

@@ -68,7 +68,7 @@ def _local_mesh(model: mujoco.MjModel, g: int) -> tuple[np.ndarray, np.ndarray] 
 def _colour(model: mujoco.MjModel, g: int) -> tuple[int, int, int]:
     material = model.geom_matid[g]
     rgba = model.mat_rgba[material] if material >= 0 else model.geom_rgba[g]
-    return tuple(int(round(255 * float(c))) for c in rgba[:3])
+    return tuple(round(255 * float(c)) for c in rgba[:3])
 
 
 def body_poses(model: mujoco.MjModel, qpos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -14,6 +14,8 @@ def free_port(host: str = "127.0.0.1") -> int:
 
 def require_free_port(host: str, port: int) -> None:
     with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as probe:
+        # as the server will bind (asyncio sets SO_REUSEADDR): closed connections lingering there do not count
+        probe.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
             probe.bind((host, port))
         except OSError as error:
