@@ -1,5 +1,6 @@
 """The HTML report in headless Chromium (Debian's `chromium`, installed by setup.sh): loaded from a local file,
-every table has a visible box, every image decodes and every video (a rendered rollout MP4) has a frame. Without Chromium this fails and says how to install it."""
+every table has a visible box, every image decodes and every video (a rendered rollout MP4) has a frame.
+Without Chromium this fails and says how to install it."""
 
 from __future__ import annotations
 

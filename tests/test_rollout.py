@@ -64,10 +64,10 @@ def test_another_task_set_or_file_is_refused(tmp_path):
     with pytest.raises(ValueError, match=f"recorded on task set {tiny_taskset_file()}.*not on {path}"):
         recording.check_taskset(TaskSet.load(path), path)
     (tmp_path / "bad.npz").write_bytes(b"not a zip")
-    with pytest.raises(ValueError, match="bad.npz: not a readable rollout file"):
+    with pytest.raises(ValueError, match=r"bad\.npz: not a readable rollout file"):
         Recording.load(tmp_path / "bad.npz")
     np.savez(tmp_path / "pickled.npz", manifest=np.array([{"format": "x"}], dtype=object))
-    with pytest.raises(ValueError, match="pickled.npz: not a readable rollout file"):
+    with pytest.raises(ValueError, match=r"pickled\.npz: not a readable rollout file"):
         Recording.load(tmp_path / "pickled.npz")  # object arrays need pickle: refused
 
 

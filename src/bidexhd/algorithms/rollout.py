@@ -31,6 +31,7 @@ from bidexhd.sim.scene import SceneConfig
 from bidexhd.sim.task_tensors import SIDE_OBJECT, SIDES
 from bidexhd.tasks.taskset import Task, TaskSet
 from bidexhd.utils.cache import atomic_savez
+from bidexhd.utils.manifest_npz import load_manifest_npz
 
 FORMAT = "bidexhd-rollout"
 VERSION = 1
@@ -69,16 +70,8 @@ class Recording:
 
     @classmethod
     def load(cls, path: str | Path) -> Recording:
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {key: data[key] for key in data.files}
-        except FileNotFoundError:
-            raise FileNotFoundError(f"{path}: no such rollout file (record one with `bidexhd rollout`)") from None
-        except Exception as error:
-            raise ValueError(f"{path}: not a readable rollout file ({error})") from None
-        manifest = json.loads(str(arrays.pop("manifest", "{}")))
-        if manifest.get("format") != FORMAT or manifest.get("version") != VERSION:
-            raise ValueError(f"{path}: field 'manifest.format': not a {FORMAT} v{VERSION} file")
+        manifest, arrays = load_manifest_npz(path, FORMAT, VERSION, "rollout file",
+                                             "record one with `bidexhd rollout`")
         missing = [key for key in ARRAYS if key not in arrays]
         if missing:
             raise ValueError(f"{path}: field '{missing[0]}' is missing")

@@ -17,6 +17,7 @@ import numpy as np
 
 from bidexhd.tasks.object_assets import ObjectAsset
 from bidexhd.utils.cache import atomic_savez, digest
+from bidexhd.utils.manifest_npz import load_manifest_npz
 
 FORMAT = "bidexhd-taskset"
 FORMAT_VERSION = 1
@@ -149,17 +150,8 @@ class TaskSet:
 
     @classmethod
     def load(cls, path: str | Path) -> TaskSet:
-        path = Path(path)
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                arrays = {key: data[key] for key in data.files}
-        except FileNotFoundError:
-            raise TaskSetError(f"{path}: no such task set (build one with `bidexhd tasks build`)") from None
-        except Exception as error:
-            raise TaskSetError(f"{path}: not a readable task set ({error})") from None
-        manifest = json.loads(str(arrays.pop("manifest", "{}")))
-        if manifest.get("format") != FORMAT or manifest.get("version") != FORMAT_VERSION:
-            raise TaskSetError(f"{path}: field 'manifest.format': not a {FORMAT} v{FORMAT_VERSION} file")
+        manifest, arrays = load_manifest_npz(Path(path), FORMAT, FORMAT_VERSION, "task set",
+                                             "build one with `bidexhd tasks build`", TaskSetError)
         assets = {}
         for j, meta in enumerate(manifest["assets"]):
             assets[meta["mesh_id"]] = ObjectAsset(
