@@ -140,21 +140,28 @@ def test_cli_writes_both_files_and_reports_errors(runs, tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_rollout_gifs_of_a_real_teacher_are_linked_and_embedded(tmp_path):
+def test_rollout_videos_of_a_real_teacher_are_linked_and_embedded(tmp_path):
     from bidexhd.algorithms.evaluate import evaluate_checkpoint
     from bidexhd.algorithms.train_teacher import train_teacher
+    from bidexhd.report.media import RenderOptions
     from test_train_teacher import tiny_config
 
+    assert RenderOptions().width >= 480  # real reports: fingers visible; tiny below only to keep the test fast
     run = tmp_path / "teacher"
     train_teacher(tiny_config(iterations=1), run, show_progress=False)
     (run / "evaluation.json").write_text(json.dumps(evaluate_checkpoint(run, episodes=1, nthread=1)))
-    files = build_report([run], tmp_path / "report", ReportOptions(rollouts=2, show_progress=False))
-    gifs = [i for i in files.document.images if i.path.suffix == ".gif"]
-    assert len(gifs) == 2 and all(g.path.read_bytes()[:6] == b"GIF89a" for g in gifs)
+    small = RenderOptions(width=96, height=72, max_frames=4)
+    files = build_report([run], tmp_path / "report", ReportOptions(rollouts=2, rollout_render=small,
+                                                                    show_progress=False))
+    videos = files.document.videos
+    assert len(videos) == 2 and all(v.path.suffix == ".mp4" and v.path.read_bytes()[4:8] == b"ftyp" for v in videos)
+    assert all(v.poster.read_bytes()[:4] == b"\x89PNG" for v in videos)
     markdown, html = files.markdown.read_text(), files.html.read_text()
-    assert all(f"]({g.path.relative_to(files.markdown.parent).as_posix()})" in markdown for g in gifs)
-    assert html.count('src="data:image/gif;base64,') == 2
-    assert "Train" in gifs[0].caption and "Test New" in gifs[1].caption  # one task of each split the group has
+    assert all(f"]({v.path.relative_to(files.markdown.parent).as_posix()})" in markdown for v in videos)
+    assert html.count('src="data:video/mp4;base64,') == 2 and html.count("<video ") == 2
+    # captioned with task, split, policy and the episode's r1/r2; one task of each split the group has
+    assert "Train · teacher ippo" in videos[0].caption and "Test New · teacher ippo" in videos[1].caption
+    assert all(" r1 = " in v.caption and " r2 = " in v.caption for v in videos)
 
 
 def test_learning_curves_against_cpu_time(tmp_path):
