@@ -110,6 +110,6 @@ def test_tiny_quickstart_runs_the_whole_pipeline_and_resumes(tmp_path, capsys):
         assert any(ch.isdigit() for ch in line.split("|")[2]), line
     assert not any(line.startswith("| BC |") for line in lines)  # rows that did not run are not tabled
     assert "Not run" in markdown and "BC" in next(line for line in lines if "Not run" in line)
-    assert 'src="data:image/gif;base64,' in html.read_text()
+    assert 'src="data:video/mp4;base64,' in html.read_text()  # the rollout videos
     assert main(["quickstart", "--budget", "tiny", "--out", str(out), "--no-progress"]) == 0
     assert capsys.readouterr().out.count("done already") == 9
