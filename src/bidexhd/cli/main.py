@@ -7,7 +7,7 @@ import os
 import sys
 
 from bidexhd import __version__
-from bidexhd.cli import bench, data, evaluate, quickstart, render, report, reproduce, tasks, train
+from bidexhd.cli import bench, data, evaluate, quickstart, render, report, reproduce, rollout, tasks, train, view
 from bidexhd.cli.failure import one_line
 
 DEBUG_ENV = "BIDEXHD_DEBUG"
@@ -19,7 +19,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true",
                         help=f"show the traceback of an error instead of one line (or set {DEBUG_ENV}=1)")
     subparsers = parser.add_subparsers(dest="command", required=True)
-    for module in (quickstart, data, tasks, bench, train, evaluate, render, report, reproduce):
+    for module in (quickstart, data, tasks, bench, train, evaluate, rollout, render, view, report, reproduce):
         module.register(subparsers)
     return parser
 
