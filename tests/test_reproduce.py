@@ -32,6 +32,7 @@ def test_the_paper_plan_has_every_table1_row_and_students_after_their_teachers(t
         assert names.index(f"teacher/{teacher.rsplit('/', 1)[1]}") < names.index(lift.name)
     teacher = stages[0].settings
     assert (teacher["num_envs"], teacher["hidden_sizes"]) == (15000, (1024, 1024, 512, 512))
+    assert teacher["env_overrides"]["include_targets"] is False  # the paper's o_t: no target offsets, no stage flag
     assert lift.settings["num_envs"] == 5000 and lift.settings["num_points"] == 512
     report = stages[-1]
     baselines = [s for s in stages if s.kind == "baseline"]

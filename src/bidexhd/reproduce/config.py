@@ -101,7 +101,8 @@ PRESETS = {
                              teacher_optimizer="adamw",
                              student_num_envs=5000, student_iterations=5000, student_points=512,
                              student_net=(1024, 1024, 512, 512, 512, 256, 256), student_checkpoint_interval=500,
-                             eval_episodes=10, device="cuda", env_overrides={"backend": "warp"}),
+                             eval_episodes=10, device="cuda",
+                             env_overrides={"backend": "warp", "include_targets": False}),
     "cpu": ReproduceConfig(name="cpu"),
 }
 

@@ -74,8 +74,9 @@ class EnvConfig:
     velocity_scale: float = 0.1
     """Joint velocities are multiplied by this in observations."""
     include_targets: bool = True
-    """Add the grasp-centre offsets, the current reference offset and the stage flag to the observation
-    (public code's `relps`); False gives the paper's o_t exactly."""
+    """Add the grasp-centre offsets (the public code's `relps`), the current reference − object offset and a
+    stage flag to the observation. The last two are ours: neither the paper nor its public code has them.
+    False gives the paper's o_t exactly (`reproduce --config paper` sets it)."""
     max_objects: int = 64
     """Size of the one-hot object identifier."""
     fall_depth: float = 0.05

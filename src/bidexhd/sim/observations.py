@@ -15,8 +15,9 @@ Layout, in order (`observation_layout` returns the exact list for a config):
 | targets (optional) | 19 | grasp centre − palm (3), − each tip (12); reference − object (3); stage-2 flag (1) |
 | reference (residual mode) | 44 | current then next reference joints (`reference_tensors`), scaled like joint_pos |
 
-The paper's teacher sees no target; the public code adds the grasp-centre offsets (its `relps`). With
-`include_targets=False` the observation is exactly the paper's o_t plus the previous action.
+The paper's teacher sees no target; the public code adds the grasp-centre offsets (its `relps`), and the
+reference − object offset and the stage flag are ours (in neither). With `include_targets=False` the observation
+is exactly the paper's o_t plus the previous action.
 """
 
 from __future__ import annotations
