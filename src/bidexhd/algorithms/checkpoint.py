@@ -11,6 +11,7 @@ from __future__ import annotations
 import os
 import random
 import re
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -27,9 +28,35 @@ def checkpoint_path(run_dir: str | Path, iteration: int) -> Path:
 
 
 def latest_checkpoint(run_dir: str | Path) -> Path | None:
+    found = _checkpoints(run_dir)
+    return found[0] if found else None
+
+
+def _checkpoints(run_dir: str | Path) -> list[Path]:
+    """RUN_DIR/checkpoints/iter_*.pt, newest first."""
     found = [(int(m.group(1)), p) for p in (Path(run_dir) / "checkpoints").glob("iter_*.pt")
              if (m := _NAME.search(p.name))]
-    return max(found)[1] if found else None
+    return [p for _, p in sorted(found, reverse=True)]
+
+
+def newest_loadable_checkpoint(run_dir: str | Path, *, set_aside: bool = False) -> tuple[Path, dict] | None:
+    """(path, payload) of the run's newest checkpoint that loads; None if none does.
+
+    A newer one that does not load (truncated by a crash or a full disk, say) is skipped; with `set_aside` (the
+    run directory's writer, about to resume) it is renamed to `*.corrupt`, kept for inspection, and a line on
+    stderr says which file and why: a resume never starts from it, and a later save of that iteration is not
+    mistaken for it."""
+    for path in _checkpoints(run_dir):
+        try:
+            return path, load_checkpoint(path)
+        except Exception as error:  # torch.load fails in many ways on a damaged file
+            if set_aside:
+                aside = path.with_name(path.name + ".corrupt")
+                os.replace(path, aside)
+                reason = str(error).splitlines()[0] if str(error) else type(error).__name__
+                print(f"skipped checkpoint {path} (renamed to {aside.name}): it does not load ({reason})",
+                      file=sys.stderr)
+    return None
 
 
 def resolve_checkpoint(path: str | Path) -> Path:

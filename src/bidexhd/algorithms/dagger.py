@@ -29,6 +29,7 @@ from bidexhd.algorithms.distributed import SINGLE_PROCESS, DistributedContext, i
 from bidexhd.algorithms.env_adapters import finite
 from bidexhd.algorithms.interrupts import StopRequest
 from bidexhd.algorithms.run_end import close_all, end_iteration, final_checkpoint, pooled_row
+from bidexhd.algorithms.run_lock import locks_run_dir
 from bidexhd.algorithms.run_log import EpisodeStats, RunLog, metric_keys
 from bidexhd.algorithms.student_config import StudentConfig
 from bidexhd.algorithms.student_policy import build_students, student_actions
@@ -80,13 +81,14 @@ def imitate(students: nn.ModuleDict, optimizer: torch.optim.Optimizer, observati
     return sum(losses) / max(len(losses), 1)
 
 
+@locks_run_dir
 def run_dagger(config: StudentConfig, run_dir: str | Path, *, resume: bool = False,
                show_progress: bool = True) -> TrainResult:
     run_dir = Path(run_dir)
-    checkpoint = open_run(run_dir, config, "student", resume)
+    rank = init_distributed(config.device)  # rank 0 of 1 unless started by torchrun
+    checkpoint = open_run(run_dir, config, "student", resume, writer=rank.is_main)
 
     # ---- set-up: seeds, teachers, env of the category's Train tasks, students ----------------------------
-    rank = init_distributed(config.device)  # rank 0 of 1 unless started by torchrun
     seed = rank.seed(config.seed)  # the ranks explore differently
     _seed_everything(seed, config.torch_threads)
     runs = load_teacher_runs(config.teachers)
@@ -127,13 +129,13 @@ def run_dagger(config: StudentConfig, run_dir: str | Path, *, resume: bool = Fal
         write_run_config(run_dir, "student", config, env_config, tasks, groups=covered,
                          groups_without_teacher=uncovered, teachers={"_".join(r.config.group): r.run_dir for r in runs},
                          teacher_algos=pool.algos, world_size=rank.world_size)
-        log = RunLog(run_dir, stats.keys, start=start, extra=EXTRA_COLUMNS)
+        log = RunLog(run_dir, stats.keys, start=start, extra=EXTRA_COLUMNS, start_step=env_steps)
     coin = torch.Generator().manual_seed(seed + start)
 
     def save(iteration: int) -> Path:
         return save_checkpoint(checkpoint_path(run_dir, iteration), modules, policy="student", config=config.to_dict(),
                                taskset=str(taskset_path), teacher_config=runs[0].config.to_dict(),
-                               teacher_algos=pool.algos, groups=covered,
+                               teacher_algos=pool.algos, groups=covered, tasks=[t.task_id for t in tasks],
                                iteration=iteration, env_steps=env_steps, stats=stats.state_dict(),
                                wall_s=wall_before + time.perf_counter() - t0)
 

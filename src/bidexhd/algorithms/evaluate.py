@@ -9,8 +9,8 @@ A teacher is evaluated on its group's tasks, a student or BC policy on its categ
 JSON schema (`schema_version` 1):
 
     {"schema_version": 1, "policy": "teacher" | "student" | "bc", "checkpoint": str, "iteration": int,
-     "env_steps": int, "taskset": str, "thresholds": [0.05, 0.075, 0.1], "episodes_per_task": int,
-     "deterministic": true,
+     "env_steps": int, "taskset": str, "taskset_fingerprint": "sha256:…", "thresholds": [0.05, 0.075, 0.1],
+     "episodes_per_task": int, "deterministic": true,
      teacher: "group": [verb, tool, object], "algo": "ippo" | "ppo" | "mappo", "ablation": str,
      student: "category": str, "groups": [[verb, tool, object], ...], "k_future": int, "teacher_algo": str,
               "algo": "dagger",
@@ -24,11 +24,16 @@ JSON schema (`schema_version` 1):
                    "note": str}},                                    # only when empty
      "unseen": {"splits": [...], "mean": {...}} | null}              # mean of the non-empty test splits' means
 
-Files written before the "policy" key existed are teacher evaluations.
+Files written before the "policy" key existed are teacher evaluations; files written before
+"taskset_fingerprint" (`tasks/fingerprint.py`) existed lack it.
+
+A checkpoint is evaluated only on a task set that holds the tasks it trained on (`require_run_tasks`): on
+another one its splits would come out empty, or hold other tasks under the run's name.
 """
 
 from __future__ import annotations
 
+import json
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -39,11 +44,13 @@ from torch import Tensor
 from tqdm import tqdm
 
 from bidexhd.algorithms.checkpoint import load_checkpoint, resolve_checkpoint
+from bidexhd.algorithms.evaluation_file import run_directory
 from bidexhd.algorithms.run_log import metric_keys
 from bidexhd.algorithms.teacher_config import TeacherConfig
 from bidexhd.algorithms.teacher_pool import TeacherPool, TeacherRun
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.env_config import without_training_aids
+from bidexhd.tasks.fingerprint import taskset_fingerprint
 from bidexhd.tasks.taskset import SPLITS, Task, TaskSet
 
 SCHEMA_VERSION = 1
@@ -64,8 +71,9 @@ def evaluate_checkpoint(checkpoint: str | Path, *, taskset: str | Path | None = 
     config = TeacherConfig.from_dict(payload["config"])
     if config.torch_threads:
         torch.set_num_threads(config.torch_threads)
-    taskset_path = str(taskset or config.taskset)
+    taskset_path = str(taskset or policy_taskset(payload))
     loaded = TaskSet.load(taskset_path)
+    require_run_tasks(path, payload, loaded, taskset_path, [tuple(config.group)])
     env_config = without_training_aids(config.env_config())  # the task's true initial state and physics, always
     run = TeacherRun(str(path), path, config, payload["modules"])
 
@@ -83,9 +91,36 @@ def evaluate_checkpoint(checkpoint: str | Path, *, taskset: str | Path | None = 
     return {"schema_version": SCHEMA_VERSION, "policy": "teacher", "checkpoint": str(path),
             "iteration": payload["iteration"], "env_steps": payload["env_steps"], "group": list(config.group),
             "algo": config.algo, "ablation": config.ablation, "action_mode": env_config.action_mode,
-            "taskset": taskset_path,
+            "taskset": taskset_path, "taskset_fingerprint": taskset_fingerprint(taskset_path),
             "thresholds": list(env_config.thresholds), "episodes_per_task": episodes, "deterministic": True,
             "splits": splits, "unseen": unseen}
+
+
+def policy_taskset(payload: dict[str, Any]) -> str:
+    """The task set a checkpoint trained on (a student's own None: its teachers')."""
+    return payload["config"].get("taskset") or payload.get("teacher_config", {}).get("taskset")
+
+
+def require_run_tasks(path: Path, payload: dict[str, Any], loaded: TaskSet, taskset_path: str,
+                      groups: list[tuple[str, str, str]]) -> None:
+    """ValueError unless `loaded` holds (as valid tasks of the run's groups) every task the run trained on.
+
+    Checkpoints list their tasks ("tasks"); older ones: the run directory's config.json. Without either, the
+    task set must at least hold a task of the run's groups."""
+    present = {t.task_id for g in groups for t in loaded.select(g)}
+    trained = payload.get("tasks")
+    config_file = run_directory(path) / "config.json"
+    if trained is None and config_file.exists():
+        trained = json.loads(config_file.read_text()).get("tasks")
+    if trained is None:
+        missing, what = ([] if present else groups), "any task of the groups"
+    else:
+        missing = [t for t in trained if t not in present]
+        what = f"{len(missing)} of the {len(trained)} tasks"
+    if missing:
+        listed = ", ".join(map(str, missing[:3])) + (", …" if len(missing) > 3 else "")
+        raise ValueError(f"{taskset_path}: lacks {what} checkpoint {path} trained on ({listed}); it trained on "
+                         f"{policy_taskset(payload)}: evaluate on that task set or one holding these tasks")
 
 
 def evaluate_splits(tasks_by_split: dict[str, list[Task]], run_split: Callable[[list[Task]], dict[str, Tensor]],

@@ -16,12 +16,19 @@ import torch
 from torch import Tensor
 
 from bidexhd.algorithms.checkpoint import restore_modules
-from bidexhd.algorithms.evaluate import SCHEMA_VERSION, evaluate_splits, first_episode_metrics
+from bidexhd.algorithms.evaluate import (
+    SCHEMA_VERSION,
+    evaluate_splits,
+    first_episode_metrics,
+    policy_taskset,
+    require_run_tasks,
+)
 from bidexhd.algorithms.student_policy import build_students, student_actions
 from bidexhd.algorithms.student_run import group_tasks
 from bidexhd.algorithms.teacher_config import TeacherConfig
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.student_observations import PROPRIO_SIZE, StudentObservations
+from bidexhd.tasks.fingerprint import taskset_fingerprint
 from bidexhd.tasks.taskset import SPLITS, Task, TaskSet
 
 
@@ -55,9 +62,10 @@ def evaluate_student(path: Path, payload: dict[str, Any], *, taskset: str | Path
     recipe = TeacherConfig.from_dict(payload["teacher_config"])
     env_config = recipe.env_config()
     env_config.seed = seed
-    taskset_path = str(taskset or config.taskset or recipe.taskset)  # a student's None: its teachers' task set
+    taskset_path = str(taskset or policy_taskset(payload))
     loaded = TaskSet.load(taskset_path)
     groups = [tuple(g) for g in payload["groups"]]
+    require_run_tasks(path, payload, loaded, taskset_path, groups)
 
     def run_split(tasks: list[Task]) -> dict[str, Tensor]:
         env = BimanualEnv(loaded, len(tasks) * episodes, nthread=nthread, config=env_config, tasks=tasks)
@@ -75,5 +83,6 @@ def evaluate_student(path: Path, payload: dict[str, Any], *, taskset: str | Path
     return {"schema_version": SCHEMA_VERSION, "policy": kind, "checkpoint": str(path),
             "iteration": payload["iteration"], "env_steps": payload["env_steps"], "category": config.category,
             "groups": [list(g) for g in groups], "k_future": config.k_future, **algo, "taskset": taskset_path,
+            "taskset_fingerprint": taskset_fingerprint(taskset_path),
             "thresholds": list(env_config.thresholds), "episodes_per_task": episodes, "deterministic": True,
             "splits": splits, "unseen": unseen}

@@ -11,6 +11,8 @@ from pathlib import Path
 import torch
 from torch.utils.tensorboard import SummaryWriter
 
+from bidexhd.algorithms.metrics_repair import repair_metrics
+
 
 def metric_keys(thresholds: Sequence[float]) -> list[str]:
     return [f"{name}@{eps:g}" for eps in thresholds for name in ("r1", "r2")]
@@ -47,27 +49,24 @@ class EpisodeStats:
 class RunLog:
     """metrics.csv (one row per iteration, appended across resumes) and our TensorBoard scalars.
 
-    `start` is the iteration training resumes from: rows after it (written after the last checkpoint of a
-    run that crashed) are dropped, so every iteration appears once. `extra` columns (a student's imitation
-    error, say) follow the common ones."""
+    `start` is the iteration training resumes from and `start_step` its env-step count: rows after it (written
+    after the last checkpoint of a run that crashed) and torn lines are dropped (`metrics_repair.py`), so every
+    iteration appears once, and TensorBoard drops the crashed run's scalars past `start_step` (purge_step).
+    `extra` columns (a student's imitation error, say) follow the common ones."""
 
-    def __init__(self, run_dir: Path, keys: Sequence[str], start: int = 0, extra: Sequence[str] = ()):
+    def __init__(self, run_dir: Path, keys: Sequence[str], start: int = 0, extra: Sequence[str] = (),
+                 start_step: int = 0):
         self.columns = ["iteration", "env_steps", "wall_s", "episodes", *keys, "mean_reward", "env_fps", "fps",
                         "blowups", *extra]
         path = run_dir / "metrics.csv"
         if path.exists() and path.stat().st_size:
-            with path.open(newline="") as f:
-                kept = [row for row in csv.DictReader(f) if int(row["iteration"]) <= start]
-            with path.open("w", newline="") as f:
-                writer = csv.DictWriter(f, self.columns)
-                writer.writeheader()
-                writer.writerows(kept)
+            repair_metrics(path, self.columns, start)
         fresh = not path.exists() or path.stat().st_size == 0
         self._file = path.open("a", newline="")
         self._csv = csv.DictWriter(self._file, self.columns)
         if fresh:
             self._csv.writeheader()
-        self.writer = SummaryWriter(str(run_dir / "tensorboard"))
+        self.writer = SummaryWriter(str(run_dir / "tensorboard"), purge_step=start_step + 1 if start else None)
 
     def row(self, values: dict[str, float], terms: dict[str, dict[str, float]]) -> None:
         self._csv.writerow({k: _fmt(values[k]) for k in self.columns})

@@ -15,7 +15,12 @@ from typing import Any
 import skrl
 import torch
 
-from bidexhd.algorithms.checkpoint import latest_checkpoint, load_checkpoint, restore_modules, set_rng_state
+from bidexhd.algorithms.checkpoint import (
+    latest_checkpoint,
+    newest_loadable_checkpoint,
+    restore_modules,
+    set_rng_state,
+)
 from bidexhd.algorithms.run_log import EpisodeStats
 from bidexhd.sim.env_config import EnvConfig
 from bidexhd.tasks.taskset import Task, TaskSet
@@ -24,14 +29,15 @@ from bidexhd.tasks.taskset import Task, TaskSet
 RESUMABLE_CHANGES = ("iterations", "checkpoint_interval")
 
 
-def open_run(run_dir: Path, config: Any, kind: str, resume: bool) -> dict | None:
-    """The checkpoint to resume from (None: a fresh run); refuses to overwrite a run or resume another config."""
-    latest = latest_checkpoint(run_dir)
-    if latest is not None and not resume:
+def open_run(run_dir: Path, config: Any, kind: str, resume: bool, writer: bool = True) -> dict | None:
+    """The checkpoint to resume from (None: a fresh run); refuses to overwrite a run or resume another config.
+    The run's `writer` (rank 0) sets aside newer checkpoints that do not load."""
+    if latest_checkpoint(run_dir) is not None and not resume:
         raise ValueError(f"{run_dir} already holds checkpoints: pass --resume, or choose another --out")
-    if latest is None:
+    found = newest_loadable_checkpoint(run_dir, set_aside=writer) if resume else None
+    if found is None:
         return None
-    checkpoint = load_checkpoint(latest)
+    latest, checkpoint = found
     if checkpoint.get("policy", "teacher") != kind:
         raise ValueError(f"{latest}: field 'policy' is '{checkpoint.get('policy', 'teacher')}', not '{kind}'")
     ours, theirs = config.to_dict(), checkpoint["config"]
@@ -44,10 +50,10 @@ def open_run(run_dir: Path, config: Any, kind: str, resume: bool) -> dict | None
 
 def resume_run_config(run_dir: str | Path, config_cls: type, **changes) -> Any:
     """The config of the run's latest checkpoint with `changes` (RESUMABLE_CHANGES, None = keep); None if none."""
-    latest = latest_checkpoint(run_dir)
-    if latest is None:
+    found = newest_loadable_checkpoint(run_dir)
+    if found is None:
         return None
-    config = config_cls.from_dict(load_checkpoint(latest)["config"])
+    config = config_cls.from_dict(found[1]["config"])
     return replace(config, **{k: v for k, v in changes.items() if v is not None and k in RESUMABLE_CHANGES})
 
 

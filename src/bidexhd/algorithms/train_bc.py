@@ -22,6 +22,7 @@ from bidexhd.algorithms.checkpoint import checkpoint_path, save_checkpoint
 from bidexhd.algorithms.dagger import imitation_loss
 from bidexhd.algorithms.env_adapters import finite
 from bidexhd.algorithms.interrupts import StopRequest
+from bidexhd.algorithms.run_lock import locks_run_dir
 from bidexhd.algorithms.run_log import EpisodeStats, RunLog, metric_keys
 from bidexhd.algorithms.student_policy import build_students, student_actions
 from bidexhd.algorithms.student_run import (
@@ -41,6 +42,7 @@ from bidexhd.tasks.taskset import TaskSet
 DATASET = "bc_dataset.npz"
 
 
+@locks_run_dir
 def train_bc(config: BCConfig, run_dir: str | Path, *, resume: bool = False, show_progress: bool = True) -> TrainResult:
     run_dir = Path(run_dir)
     checkpoint = open_run(run_dir, config, "bc", resume)
@@ -78,11 +80,12 @@ def train_bc(config: BCConfig, run_dir: str | Path, *, resume: bool = False, sho
                       device=config.device) if config.rollouts else None
     observer = (StudentObservations(env, config.k_future, config.num_points, config.point_noise, config.seed)
                 if env else None)
-    log = RunLog(run_dir, stats.keys, start=start, extra=("train_loss", "dataset_samples"))
+    log = RunLog(run_dir, stats.keys, start=start, extra=("train_loss", "dataset_samples"), start_step=env_steps)
 
     def save(iteration: int) -> Path:
         return save_checkpoint(checkpoint_path(run_dir, iteration), modules, policy="bc", config=config.to_dict(),
                                taskset=config.taskset, teacher_config=config.env_recipe().to_dict(), groups=groups,
+                               tasks=[t.task_id for t in tasks],
                                iteration=iteration, env_steps=env_steps, stats=stats.state_dict(),
                                wall_s=wall_before + time.perf_counter() - t0)
 

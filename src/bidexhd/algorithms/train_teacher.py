@@ -31,7 +31,7 @@ from bidexhd.algorithms.agents import build_teacher
 from bidexhd.algorithms.checkpoint import (
     checkpoint_path,
     latest_checkpoint,
-    load_checkpoint,
+    newest_loadable_checkpoint,
     restore_modules,
     save_checkpoint,
     set_rng_state,
@@ -40,7 +40,9 @@ from bidexhd.algorithms.distributed import init_distributed
 from bidexhd.algorithms.env_adapters import finite
 from bidexhd.algorithms.interrupts import StopRequest
 from bidexhd.algorithms.run_end import close_all, end_iteration, final_checkpoint, pooled_row
+from bidexhd.algorithms.run_lock import locks_run_dir
 from bidexhd.algorithms.run_log import EpisodeStats, RunLog, metric_keys
+from bidexhd.algorithms.skrl_writer import resume_skrl_writer
 from bidexhd.algorithms.teacher_config import TeacherConfig
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.tasks.taskset import TaskSet
@@ -61,25 +63,26 @@ class TrainResult:
 
 def resume_config(run_dir: str | Path, **changes) -> TeacherConfig | None:
     """The config of the run's latest checkpoint with `changes` (RESUMABLE_CHANGES, None = keep); None if none."""
-    latest = latest_checkpoint(run_dir)
-    if latest is None:
+    found = newest_loadable_checkpoint(run_dir)
+    if found is None:
         return None
-    config = TeacherConfig.from_dict(load_checkpoint(latest)["config"])
+    config = TeacherConfig.from_dict(found[1]["config"])
     return replace(config, **{k: v for k, v in changes.items() if v is not None and k in RESUMABLE_CHANGES})
 
 
+@locks_run_dir
 def train_teacher(config: TeacherConfig, run_dir: str | Path, *, resume: bool = False,
                   show_progress: bool = True) -> TrainResult:
     run_dir = Path(run_dir)
-    latest = latest_checkpoint(run_dir)
-    if latest is not None and not resume:
+    rank = init_distributed(config.device)  # rank 0 of 1 unless started by torchrun
+    if latest_checkpoint(run_dir) is not None and not resume:
         raise ValueError(f"{run_dir} already holds checkpoints: pass --resume, or choose another --out")
-    checkpoint = load_checkpoint(latest) if resume and latest is not None else None
+    found = newest_loadable_checkpoint(run_dir, set_aside=rank.is_main) if resume else None
+    checkpoint = found[1] if found else None
     if checkpoint is not None:
         _check_same_run(config, TeacherConfig.from_dict(checkpoint["config"]))
 
     # ---- set-up: seeds, env of the group's Train tasks, agent ------------------------------------------
-    rank = init_distributed(config.device)  # rank 0 of 1 unless started by torchrun
     _seed_everything(rank.seed(config.seed), config.torch_threads)
     taskset = TaskSet.load(config.taskset)
     tasks = taskset.select(config.group, "train")
@@ -103,6 +106,8 @@ def train_teacher(config: TeacherConfig, run_dir: str | Path, *, resume: bool = 
         set_rng_state(checkpoint["rng"])  # last: building the agent above drew from the RNGs
         if rank.rank:  # the checkpoint holds rank 0's generators: the others must not explore as it does
             _seed_everything(rank.seed(config.seed) + start, None)
+        if rank.is_main:
+            resume_skrl_writer(teacher.agent, purge_step=start * config.rollouts + 1)
     # every rank must resume from the same checkpoint: across nodes --out must be on a filesystem they all see
     rank.check_same("the iteration to start from (is --out on a filesystem every node sees?)", start)
     log = None
@@ -112,11 +117,12 @@ def train_teacher(config: TeacherConfig, run_dir: str | Path, *, resume: bool = 
              "world_size": rank.world_size, "versions": {"skrl": skrl.__version__, "torch": torch.__version__}},
             indent=2, default=list))
         # CPU seconds of this process (all its threads): on a shared machine a fairer clock than wall time
-        log = RunLog(run_dir, stats.keys, start=start, extra=("cpu_s",))
+        log = RunLog(run_dir, stats.keys, start=start, extra=("cpu_s",), start_step=env_steps)
 
     def save(iteration: int) -> Path:
         return save_checkpoint(checkpoint_path(run_dir, iteration), teacher.modules, config=config.to_dict(),
-                               iteration=iteration, env_steps=env_steps, wall_s=wall_before + time.perf_counter() - t0,
+                               tasks=[t.task_id for t in tasks], iteration=iteration, env_steps=env_steps,
+                               wall_s=wall_before + time.perf_counter() - t0,
                                cpu_s=cpu_before + time.process_time() - c0, stats=stats.state_dict())
 
     # ---- the loop ----------------------------------------------------------------------------------------

@@ -4,7 +4,7 @@
 from __future__ import annotations
 
 import argparse
-import json
+from contextlib import nullcontext
 from pathlib import Path
 
 from bidexhd.cli.output import parse_group, print_json, print_table
@@ -25,6 +25,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     evaluate.add_argument("--group", type=parse_group, default=None,
                           help="with --baseline: only this group, '(verb, tool, object)' (default: every group)")
     evaluate.add_argument("--out", default=None, help="write the result JSON here (default RUN_DIR/evaluation.json)")
+    evaluate.add_argument("--overwrite", action="store_true",
+                          help="replace --out even if it holds an evaluation on another task set")
     evaluate.add_argument("--episodes", type=int, default=4, help="episodes per task (envs per task)")
     evaluate.add_argument("--taskset", default=None, help="task-set file (default: the one the policy trained on)")
     evaluate.add_argument("--nthread", type=int, default=None, help="MuJoCo threads (default: all cores)")
@@ -35,20 +37,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def evaluate_command(args: argparse.Namespace) -> int:
+    from bidexhd.algorithms.evaluation_file import check_replaceable, write_evaluation
+    from bidexhd.algorithms.run_lock import is_run_directory, run_dir_lock
+    from bidexhd.tasks.fingerprint import taskset_fingerprint
+
     check_arguments(args)
-    if args.baseline:
-        from bidexhd.algorithms.evaluate_baseline import evaluate_baseline
-
-        result = evaluate_baseline(args.baseline, args.taskset, group=args.group, episodes=args.episodes,
-                                   nthread=args.nthread, seed=args.seed, show_progress=not args.no_progress)
-    else:
-        from bidexhd.algorithms.evaluate import evaluate_checkpoint
-
-        result = evaluate_checkpoint(args.checkpoint, taskset=args.taskset, episodes=args.episodes,
-                                     nthread=args.nthread, seed=args.seed, show_progress=not args.no_progress)
-    out = Path(args.out) if args.out else run_directory(Path(result["checkpoint"])) / "evaluation.json"
-    out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(json.dumps(result, indent=2) + "\n")
+    out, taskset = target(args)
+    # into a run directory: its lock, so a training (or another evaluation) writing there refuses, or is refused
+    with run_dir_lock(out.parent) if is_run_directory(out.parent) else nullcontext():
+        # before the hours of evaluation, not after: refuse to replace a result of another task set
+        check_replaceable(out, taskset, taskset_fingerprint(taskset), overwrite=args.overwrite)
+        result = run_evaluation(args)
+        write_evaluation(out, result, overwrite=args.overwrite)
     if args.json:
         print_json(result)
         return 0
@@ -69,6 +69,31 @@ def evaluate_command(args: argparse.Namespace) -> int:
     return 0
 
 
+def target(args: argparse.Namespace) -> tuple[Path, str]:
+    """(where the JSON goes, the task set the evaluation will run on)."""
+    if args.baseline:
+        return Path(args.out), args.taskset
+    from bidexhd.algorithms.checkpoint import load_checkpoint, resolve_checkpoint
+    from bidexhd.algorithms.evaluate import policy_taskset
+    from bidexhd.algorithms.evaluation_file import EVALUATION_FILE, run_directory
+
+    checkpoint = resolve_checkpoint(args.checkpoint)
+    out = Path(args.out) if args.out else run_directory(checkpoint) / EVALUATION_FILE
+    return out, args.taskset or policy_taskset(load_checkpoint(checkpoint))
+
+
+def run_evaluation(args: argparse.Namespace) -> dict:
+    if args.baseline:
+        from bidexhd.algorithms.evaluate_baseline import evaluate_baseline
+
+        return evaluate_baseline(args.baseline, args.taskset, group=args.group, episodes=args.episodes,
+                                 nthread=args.nthread, seed=args.seed, show_progress=not args.no_progress)
+    from bidexhd.algorithms.evaluate import evaluate_checkpoint
+
+    return evaluate_checkpoint(args.checkpoint, taskset=args.taskset, episodes=args.episodes, nthread=args.nthread,
+                               seed=args.seed, show_progress=not args.no_progress)
+
+
 def check_arguments(args: argparse.Namespace) -> None:
     """One-line errors (ValueError) for flag combinations argparse cannot express."""
     if (args.checkpoint is None) == (args.baseline is None):
@@ -80,11 +105,6 @@ def check_arguments(args: argparse.Namespace) -> None:
         raise ValueError(f"--baseline {args.baseline} needs --out (a baseline has no run directory)")
     if args.group is not None and not args.baseline:
         raise ValueError("--group only applies with --baseline (a checkpoint is evaluated on its own groups)")
-
-
-def run_directory(checkpoint: Path) -> Path:
-    """RUN_DIR of RUN_DIR/checkpoints/iter_*.pt; a checkpoint elsewhere: its own folder."""
-    return checkpoint.parent.parent if checkpoint.parent.name == "checkpoints" else checkpoint.parent
 
 
 def describe(result: dict) -> str:

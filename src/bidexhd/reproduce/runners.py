@@ -9,10 +9,9 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
-import json
-import os
-from pathlib import Path
 
+from bidexhd.algorithms.evaluation_file import EVALUATION_FILE, write_evaluation
+from bidexhd.algorithms.run_lock import run_dir_lock
 from bidexhd.reproduce.plan import Runner, Stage
 
 
@@ -43,9 +42,10 @@ train_bc_stage = _contract_stage("bidexhd.algorithms.bc_config", "BCConfig", "bi
 def evaluate_stage(stage: Stage, show_progress: bool) -> bool:
     from bidexhd.algorithms.evaluate import evaluate_checkpoint
 
-    result = evaluate_checkpoint(stage.run_dir, episodes=stage.settings["episodes"], nthread=stage.settings["nthread"],
-                                 show_progress=show_progress)
-    write_json_atomic(stage.run_dir / "evaluation.json", result)
+    with run_dir_lock(stage.run_dir):
+        result = evaluate_checkpoint(stage.run_dir, episodes=stage.settings["episodes"],
+                                     nthread=stage.settings["nthread"], show_progress=show_progress)
+        write_evaluation(stage.run_dir / EVALUATION_FILE, result)
     return True
 
 
@@ -54,11 +54,12 @@ def baseline_stage(stage: Stage, show_progress: bool) -> bool:
     from bidexhd.sim.env_config import EnvConfig, apply_overrides
 
     s = stage.settings
-    result = evaluate_baseline(s["baseline"], s["taskset"], group=s["group"], episodes=s["episodes"],
-                               nthread=s["nthread"], seed=s["seed"],
-                               env_config=apply_overrides(EnvConfig(), s["env_overrides"]),
-                               show_progress=show_progress)
-    write_json_atomic(stage.run_dir / "evaluation.json", result)
+    with run_dir_lock(stage.run_dir):
+        result = evaluate_baseline(s["baseline"], s["taskset"], group=s["group"], episodes=s["episodes"],
+                                   nthread=s["nthread"], seed=s["seed"],
+                                   env_config=apply_overrides(EnvConfig(), s["env_overrides"]),
+                                   show_progress=show_progress)
+        write_evaluation(stage.run_dir / EVALUATION_FILE, result)
     return True
 
 
@@ -69,14 +70,6 @@ def report_stage(stage: Stage, show_progress: bool) -> bool:
         budget=stage.settings["budget"], rollouts=stage.settings["rollouts"], show_progress=show_progress))
     print(f"report: {files.html}")
     return True
-
-
-def write_json_atomic(path: Path, payload: object) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    tmp.write_text(json.dumps(payload, indent=2) + "\n")
-    os.replace(tmp, path)
-    return path
 
 
 RUNNERS: dict[str, Runner] = {"teacher": train_teacher_stage, "student": train_student_stage, "bc": train_bc_stage,
