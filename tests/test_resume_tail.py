@@ -75,3 +75,25 @@ def test_a_resumed_skrl_writer_purges_the_crashed_runs_steps_past_the_checkpoint
     events = EventAccumulator(str(tmp_path))
     events.Reload()
     assert [(e.step, e.value) for e in events.Scalars("loss")] == [(8, 1.0), (16, 20.0), (24, 30.0), (32, 40.0)]
+
+
+def test_a_student_run_shares_the_resume_repair_and_evaluate_refuses_a_task_set_without_its_tasks(tmp_path, capsys):
+    from bidexhd.algorithms.train_student import resume_student_config, train_student
+    from bidexhd.cli.main import main
+    from test_dagger import student_config
+    from test_evaluation_file import taskset_with_other_ids
+
+    run = tmp_path / "student"
+    train_student(student_config(iterations=2), run, show_progress=False)
+    latest_checkpoint(run).write_bytes(b"PK\x03\x04")  # a zip header and nothing else
+    with (run / "metrics.csv").open("ab") as f:
+        f.write(b"\0" * 32)
+    capsys.readouterr()
+    result = train_student(resume_student_config(run, iterations=3), run, resume=True, show_progress=False)
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "skipped checkpoint" in err[0] and "iter_0000002.pt" in err[0]
+    with (run / "metrics.csv").open(newline="") as f:
+        assert result.iteration == 3 and [r["iteration"] for r in csv.DictReader(f)] == ["1", "2", "3"]
+    assert main(["evaluate", "--checkpoint", str(run), "--taskset", str(taskset_with_other_ids()),
+                 "--episodes", "1", "--nthread", "1", "--no-progress"]) == 2
+    assert "lacks 2 of the 2 tasks" in capsys.readouterr().err and not (run / "evaluation.json").exists()

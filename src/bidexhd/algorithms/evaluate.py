@@ -9,8 +9,8 @@ A teacher is evaluated on its group's tasks, a student or BC policy on its categ
 JSON schema (`schema_version` 1):
 
     {"schema_version": 1, "policy": "teacher" | "student" | "bc", "checkpoint": str, "iteration": int,
-     "env_steps": int, "taskset": str, "taskset_fingerprint": "sha256:…", "thresholds": [0.05, 0.075, 0.1],
-     "episodes_per_task": int, "deterministic": true,
+     "env_steps": int, "taskset": str, "taskset_fingerprint": str,     # hex SHA-256 of the task set's manifest
+     "thresholds": [0.05, 0.075, 0.1], "episodes_per_task": int, "deterministic": true,
      teacher: "group": [verb, tool, object], "algo": "ippo" | "ppo" | "mappo", "ablation": str,
      student: "category": str, "groups": [[verb, tool, object], ...], "k_future": int, "teacher_algo": str,
               "algo": "dagger",

@@ -22,8 +22,9 @@ class EvaluationConflict(ValueError):
     """The target holds an evaluation on another task set (or is no evaluation at all)."""
 
 
-def run_directory(checkpoint: Path) -> Path:
+def run_directory(checkpoint: str | Path) -> Path:
     """RUN_DIR of RUN_DIR/checkpoints/iter_*.pt; a checkpoint elsewhere: its own folder."""
+    checkpoint = Path(checkpoint)
     return checkpoint.parent.parent if checkpoint.parent.name == "checkpoints" else checkpoint.parent
 
 

@@ -8,7 +8,6 @@ task that two evaluations put in different splits always means different task se
 
 from __future__ import annotations
 
-import hashlib
 import json
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -19,6 +18,7 @@ import numpy as np
 
 from bidexhd.report.cells import SPLIT_NAMES
 from bidexhd.report.runs import Evaluation, ReportInputError
+from bidexhd.tasks.fingerprint import manifest_digest
 from bidexhd.tasks.taskset import SPLITS
 
 
@@ -46,7 +46,7 @@ def taskset_info(path: str) -> TaskSetInfo:
         name = json.loads(manifest).get("name")
     except Exception:  # not here, not a task set: compare by the path as written
         return TaskSetInfo(path, None, None, f"path {path}")
-    return TaskSetInfo(path, file, name, hashlib.sha256(manifest.encode()).hexdigest())
+    return TaskSetInfo(path, file, name, manifest_digest(manifest))
 
 
 def shared_taskset(evals: Sequence[Evaluation]) -> TaskSetInfo | None:
