@@ -59,8 +59,8 @@ def evaluated_run(tmp_path, capsys) -> Path:
 def test_a_task_set_without_the_runs_tasks_is_refused_and_the_evaluation_kept(evaluated_run, capsys):
     good = (evaluated_run / "evaluation.json").read_bytes()
     trained = json.loads(good)["splits"]["train"]["tasks"]
-    assert evaluate(evaluated_run, "--taskset", str(taskset_with_other_ids()), "--overwrite") == 2
-    line = one_error_line(capsys)
+    assert evaluate(evaluated_run, "--taskset", str(taskset_with_other_ids())) == 2  # this, before "holds an
+    line = one_error_line(capsys)  # evaluation on another task set": the first thing to fix
     assert f"lacks 2 of the 2 tasks checkpoint {evaluated_run}" in line and trained[0]["task_id"] in line
     assert str(taskset_with_other_ids()) in line and str(tiny_taskset_file()) in line
     assert (evaluated_run / "evaluation.json").read_bytes() == good

@@ -53,7 +53,7 @@ def newest_loadable_checkpoint(run_dir: str | Path, *, set_aside: bool = False) 
             if set_aside:
                 aside = path.with_name(path.name + ".corrupt")
                 os.replace(path, aside)
-                reason = str(error).splitlines()[0] if str(error) else type(error).__name__
+                reason = str(error).split(". ")[0] or type(error).__name__  # torch appends paragraphs of advice
                 print(f"skipped checkpoint {path} (renamed to {aside.name}): it does not load ({reason})",
                       file=sys.stderr)
     return None

@@ -101,6 +101,13 @@ def policy_taskset(payload: dict[str, Any]) -> str:
     return payload["config"].get("taskset") or payload.get("teacher_config", {}).get("taskset")
 
 
+def run_groups(payload: dict[str, Any]) -> list[tuple[str, str, str]]:
+    """The groups a checkpoint is evaluated on: a teacher's one, a student's or BC policy's ("groups")."""
+    if payload.get("policy", "teacher") == "teacher":
+        return [tuple(payload["config"]["group"])]
+    return [tuple(g) for g in payload["groups"]]
+
+
 def require_run_tasks(path: Path, payload: dict[str, Any], loaded: TaskSet, taskset_path: str,
                       groups: list[tuple[str, str, str]]) -> None:
     """ValueError unless `loaded` holds (as valid tasks of the run's groups) every task the run trained on.

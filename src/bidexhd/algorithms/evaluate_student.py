@@ -22,6 +22,7 @@ from bidexhd.algorithms.evaluate import (
     first_episode_metrics,
     policy_taskset,
     require_run_tasks,
+    run_groups,
 )
 from bidexhd.algorithms.student_policy import build_students, student_actions
 from bidexhd.algorithms.student_run import group_tasks
@@ -64,7 +65,7 @@ def evaluate_student(path: Path, payload: dict[str, Any], *, taskset: str | Path
     env_config.seed = seed
     taskset_path = str(taskset or policy_taskset(payload))
     loaded = TaskSet.load(taskset_path)
-    groups = [tuple(g) for g in payload["groups"]]
+    groups = run_groups(payload)
     require_run_tasks(path, payload, loaded, taskset_path, groups)
 
     def run_split(tasks: list[Task]) -> dict[str, Tensor]:

@@ -70,16 +70,21 @@ def evaluate_command(args: argparse.Namespace) -> int:
 
 
 def target(args: argparse.Namespace) -> tuple[Path, str]:
-    """(where the JSON goes, the task set the evaluation will run on)."""
+    """(where the JSON goes, the task set the evaluation will run on); a checkpoint's task set must hold the tasks
+    it trained on (the first refusal a user should see, ahead of one about the file --out would replace)."""
     if args.baseline:
         return Path(args.out), args.taskset
     from bidexhd.algorithms.checkpoint import load_checkpoint, resolve_checkpoint
-    from bidexhd.algorithms.evaluate import policy_taskset
+    from bidexhd.algorithms.evaluate import policy_taskset, require_run_tasks, run_groups
     from bidexhd.algorithms.evaluation_file import EVALUATION_FILE, run_directory
+    from bidexhd.tasks.taskset import TaskSet
 
     checkpoint = resolve_checkpoint(args.checkpoint)
     out = Path(args.out) if args.out else run_directory(checkpoint) / EVALUATION_FILE
-    return out, args.taskset or policy_taskset(load_checkpoint(checkpoint))
+    payload = load_checkpoint(checkpoint)
+    taskset = args.taskset or policy_taskset(payload)
+    require_run_tasks(checkpoint, payload, TaskSet.load(taskset), taskset, run_groups(payload))
+    return out, taskset
 
 
 def run_evaluation(args: argparse.Namespace) -> dict:
