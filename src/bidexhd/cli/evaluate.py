@@ -110,6 +110,8 @@ def check_arguments(args: argparse.Namespace) -> None:
         raise ValueError(f"--baseline {args.baseline} needs --out (a baseline has no run directory)")
     if args.group is not None and not args.baseline:
         raise ValueError("--group only applies with --baseline (a checkpoint is evaluated on its own groups)")
+    if args.episodes < 1:
+        raise ValueError(f"episodes must be at least 1, got {args.episodes}")
 
 
 def describe(result: dict) -> str:

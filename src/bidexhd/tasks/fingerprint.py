@@ -12,7 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bidexhd.tasks.taskset import TaskSetError
+from bidexhd.errors import TaskSetError
+from bidexhd.utils.npz_problems import unreadable_npz
 
 
 def manifest_digest(manifest: str) -> str:
@@ -25,9 +26,9 @@ def taskset_fingerprint(path: str | Path) -> str:
         with np.load(path, allow_pickle=False) as data:
             manifest = str(data["manifest"])
     except FileNotFoundError:
-        raise TaskSetError(f"{path}: no such task set (build one with `bidexhd tasks build`)") from None
+        raise TaskSetError(path, "<file>", "no such task set (build one with `bidexhd tasks build`)") from None
     except KeyError:
-        raise TaskSetError(f"{path}: field 'manifest': missing, not a task set") from None
+        raise TaskSetError(path, "manifest", "array missing (not a task-set file)") from None
     except Exception as error:
-        raise TaskSetError(f"{path}: not a readable task set ({error})") from None
+        raise TaskSetError(path, "<file>", unreadable_npz(path, error)) from None
     return manifest_digest(manifest)
