@@ -3,17 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import mujoco
 import numpy as np
 
 from bidexhd.sim import leap_constants as leap
 from bidexhd.sim.leap_hand import ALL_BITS, CONTACT_SOLIMP, CONTACT_SOLREF, STATIC_BIT
+from bidexhd.sim.scene_config import SceneConfig
 from bidexhd.utils.rotations import matrix_to_quat
-
-if TYPE_CHECKING:
-    from bidexhd.sim.scene import SceneConfig
 
 TABLE_HALF_XY = (0.75, 0.575)
 TABLE_CENTRE_Y = 0.675
