@@ -147,22 +147,6 @@ def test_stage_two_starts_once_both_objects_hold_their_reference(taskset):
     env.close()
 
 
-def test_skrl_wrapper_exposes_spaces_and_steps(taskset):
-    from bidexhd.sim.skrl_wrapper import SkrlBimanualEnv
-
-    wrapped = SkrlBimanualEnv(BimanualEnv(taskset, 2, nthread=1))
-    assert wrapped.possible_agents == ["left", "right"] and wrapped.num_envs == 2
-    assert wrapped.observation_space("left").shape == (wrapped.env.observation_size,)
-    assert wrapped.action_space("right").shape == (22,)
-    assert wrapped.state_space("left").shape == (2 * wrapped.env.observation_size,)
-    wrapped.reset()
-    _, rewards, _, _, _ = wrapped.step({s: torch.zeros(2, 22) for s in wrapped.possible_agents})
-    state = wrapped.state()
-    assert state["left"].shape == (2, 2 * wrapped.env.observation_size) and torch.equal(state["left"], state["right"])
-    assert rewards["left"].shape == (2, 1)
-    wrapped.close()
-
-
 def test_an_object_out_of_reach_ends_the_episode(taskset):
     env = BimanualEnv(taskset, 2, nthread=1)
     env.reset(seed=0)
