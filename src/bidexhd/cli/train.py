@@ -5,28 +5,11 @@ from __future__ import annotations
 import argparse
 
 from bidexhd.cli import train_student
+from bidexhd.cli.net_widths import parse_net
 from bidexhd.cli.output import parse_group, print_json
 from bidexhd.cli.run_dirs import writable_folder
 from bidexhd.cli.tasks import DEFAULT_TASKSET
 from bidexhd.sim.mujoco_warnings import MujocoWarnings
-
-
-def parse_net(text: str, presets: dict[str, tuple[int, ...]] | None = None) -> tuple[int, ...]:
-    """A preset ('paper' | 'cpu' | 'tiny' of the teachers, unless other `presets` are given) or comma-separated
-    widths such as '256,128'."""
-    from bidexhd.algorithms.teacher_config import NET_PRESETS
-
-    presets = NET_PRESETS if presets is None else presets
-    if text in presets:
-        return presets[text]
-    try:
-        sizes = tuple(int(s) for s in text.split(","))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"--net '{text}': a preset ({', '.join(presets)}) or widths "
-                                         "like 256,128") from None
-    if not sizes or min(sizes) < 1:
-        raise argparse.ArgumentTypeError(f"--net '{text}': widths must be positive")
-    return sizes
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -6,17 +6,10 @@ import argparse
 import os
 from pathlib import Path
 
+from bidexhd.cli.net_widths import parse_student_net
 from bidexhd.cli.output import parse_group, print_json
 from bidexhd.cli.run_dirs import writable_folder
 from bidexhd.cli.tasks import DEFAULT_TASKSET
-
-
-def parse_widths(text: str) -> tuple[int, ...]:
-    """'paper' | 'cpu' | 'tiny' (the student head presets) or comma-separated widths such as '256,128'."""
-    from bidexhd.algorithms.student_config import STUDENT_NETS
-    from bidexhd.cli.train import parse_net  # here: bidexhd.cli.train imports this module
-
-    return parse_net(text, STUDENT_NETS)
 
 
 def _common(parser: argparse.ArgumentParser) -> None:
@@ -26,7 +19,7 @@ def _common(parser: argparse.ArgumentParser) -> None:
                         help="future object positions in the observation (0 masks them)")
     parser.add_argument("--num-points", type=int, default=512, help="points per object cloud (paper: 512)")
     parser.add_argument("--point-noise", type=float, default=0.002, help="std (m) of the cloud's Gaussian noise")
-    parser.add_argument("--net", type=parse_widths, default="cpu",
+    parser.add_argument("--net", type=parse_student_net, default="cpu",
                         help="head MLP: paper (1024,1024,512,512,512,256,256), cpu (512,512,256), tiny or 'a,b,...'")
     parser.add_argument("--num-envs", type=int, default=64, help="parallel worlds")
     parser.add_argument("--iterations", type=int, default=None, help="training iterations (on --resume: keep)")
@@ -86,7 +79,7 @@ def student_config_from_args(args: argparse.Namespace):
         iterations=args.iterations if args.iterations is not None else defaults.iterations,
         checkpoint_interval=(args.checkpoint_interval if args.checkpoint_interval is not None
                              else defaults.checkpoint_interval),
-        hidden_sizes=parse_widths(args.net) if isinstance(args.net, str) else args.net, loss=args.loss,
+        hidden_sizes=parse_student_net(args.net) if isinstance(args.net, str) else args.net, loss=args.loss,
         expert_probability=args.expert_probability, seed=args.seed, device=args.device,
         torch_threads=args.torch_threads or None)
 
@@ -119,7 +112,7 @@ def bc_config_from_args(args: argparse.Namespace):
         env_overrides=dict(parse_override(text) for text in args.env), num_envs=args.num_envs, rollouts=args.rollouts,
         nthread=args.nthread, iterations=args.iterations if args.iterations is not None else defaults.iterations,
         batch_size=args.batch_size, loss=args.loss,
-        hidden_sizes=parse_widths(args.net) if isinstance(args.net, str) else args.net,
+        hidden_sizes=parse_student_net(args.net) if isinstance(args.net, str) else args.net,
         checkpoint_interval=(args.checkpoint_interval if args.checkpoint_interval is not None
                              else defaults.checkpoint_interval),
         seed=args.seed, device=args.device, torch_threads=args.torch_threads or None)
