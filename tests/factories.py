@@ -1,7 +1,12 @@
-"""Small synthetic demonstrations for unit tests."""
+"""Shared test helpers: synthetic demonstrations, small task sets of real GRAB pairs, run-directory readers.
+
+Domain data writers live beside it: `taco_fixture` (a TACO-layout dataset), `mano_fixture` (a MANO-shaped
+model), `report_factory` (fake run directories for the report)."""
 
 from __future__ import annotations
 
+import csv
+import functools
 import tempfile
 from dataclasses import replace
 from pathlib import Path
@@ -50,3 +55,19 @@ def benchmark_taskset_file(group: tuple[str, str, str], pairs: int, **build_conf
     config = TaskBuildConfig(groups=[group], **build_config)
     taskset = build_taskset(demos, definition.name, registry, config, show_progress=False)
     return taskset.save(Path(tempfile.mkdtemp(prefix="bidexhd-tasks-")) / "tasks.npz")
+
+
+KNIFE_GROUP = ("lift", "utensil", "shape")
+
+
+@functools.cache
+def knife_taskset_file(pairs: int) -> Path:
+    """The first `pairs` knife pairs of (lift, utensil, shape), all Train: their objects start within 0.1 m of the
+    reference, so stage 2 comes early."""
+    return benchmark_taskset_file(KNIFE_GROUP, pairs, min_group_size_for_test=99)
+
+
+def read_metrics_rows(run_dir: Path) -> list[dict]:
+    """A run directory's metrics.csv, one dict of strings per iteration."""
+    with (Path(run_dir) / "metrics.csv").open() as f:
+        return list(csv.DictReader(f))

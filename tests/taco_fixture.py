@@ -10,7 +10,7 @@ import numpy as np
 import torch
 from scipy.spatial.transform import Rotation
 
-from bidexhd.datasets.mano import write_random_mano_model
+from mano_fixture import write_random_mano_model
 
 TRIPLET = "(pour in some, teapot, cup)"
 SEQUENCES = ("20231105_019", "20231105_020")

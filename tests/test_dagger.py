@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import functools
 import json
 import re
@@ -21,6 +20,7 @@ from bidexhd.algorithms.train_teacher import train_teacher
 from bidexhd.cli.main import main
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.tasks.taskset import TaskSet
+from factories import read_metrics_rows
 from test_train_teacher import tiny_config, tiny_taskset_file
 
 
@@ -43,17 +43,12 @@ def scripted_label(self, obs):
     return {side: (-0.8 * o[:, :22]).clamp(-1.0, 1.0) for side, o in obs.items()}
 
 
-def read_rows(run_dir: Path) -> list[dict]:
-    with (run_dir / "metrics.csv").open() as f:
-        return list(csv.DictReader(f))
-
-
 @pytest.mark.slow
 def test_dagger_drives_the_students_action_error_down(tmp_path, monkeypatch):
     monkeypatch.setattr(TeacherPool, "label", scripted_label)
     result = train_student(student_config(iterations=30, learning_rate=1e-3, checkpoint_interval=0), tmp_path,
                            show_progress=False)
-    errors = [float(r["action_mse"]) for r in read_rows(tmp_path)]
+    errors = [float(r["action_mse"]) for r in read_metrics_rows(tmp_path)]
     assert len(errors) == 30 and result.iteration == 30
     assert sum(errors[-5:]) / 5 < 0.3 * sum(errors[:3]) / 3, errors
 
@@ -64,7 +59,7 @@ def test_student_run_writes_the_teacher_layout_and_resumes(tmp_path):
     payload = torch.load(result.checkpoint, weights_only=True)
     assert payload["policy"] == "student" and payload["groups"] == [("pour", "vessel", "vessel")]
     assert {"left", "right", "learner"} <= set(payload["modules"])
-    rows = read_rows(tmp_path)
+    rows = read_metrics_rows(tmp_path)
     assert {"r1@0.05", "r2@0.1", "mean_reward", "fps", "action_mse", "expert_share"} <= set(rows[0])
     assert [r["iteration"] for r in rows] == ["1", "2"]
     assert (tmp_path / "config.json").exists() and list((tmp_path / "tensorboard").iterdir())
@@ -74,7 +69,7 @@ def test_student_run_writes_the_teacher_layout_and_resumes(tmp_path):
         train_student(student_config(iterations=3, k_future=0), tmp_path, resume=True, show_progress=False)
     more = train_student(resume_student_config(tmp_path, iterations=3), tmp_path, resume=True, show_progress=False)
     assert more.iteration == 3 and more.env_steps == 3 * 2 * 8
-    assert [r["iteration"] for r in read_rows(tmp_path)] == ["1", "2", "3"]
+    assert [r["iteration"] for r in read_metrics_rows(tmp_path)] == ["1", "2", "3"]
     first = torch.load(tmp_path / "checkpoints" / "iter_0000001.pt", weights_only=True)["modules"]["left"]["policy"]
     last = torch.load(latest_checkpoint(tmp_path), weights_only=True)["modules"]["left"]["policy"]
     assert not torch.equal(first["mean.weight"], last["mean.weight"]) and last["norm.count"] > first["norm.count"]

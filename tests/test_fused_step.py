@@ -12,13 +12,13 @@ import torch
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.env_config import EnvConfig
 from bidexhd.tasks.taskset import TaskSet
-from factories import benchmark_taskset_file
+from factories import knife_taskset_file
 
 
 @functools.cache
 def taskset() -> TaskSet:
     """Three knife pairs: their objects start within 0.1 m of the reference, so stage 2 comes early."""
-    return TaskSet.load(benchmark_taskset_file(("lift", "utensil", "shape"), 3, min_group_size_for_test=99))
+    return TaskSet.load(knife_taskset_file(3))
 
 
 def loose_config(**reward_changes) -> EnvConfig:

@@ -12,11 +12,9 @@ from bidexhd.datasets.mano import (
     ManoHand,
     ManoModelMissingError,
     find_mano_model,
-    random_mano_model,
-    write_mano_pickle,
-    write_random_mano_model,
 )
 from bidexhd.utils.safe_pickle import UnsafePickleError, safe_load
+from mano_fixture import random_mano_model, write_mano_pickle, write_random_mano_model
 
 
 @pytest.fixture(scope="module")

@@ -13,13 +13,13 @@ from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.env_config import EnvConfig, apply_overrides, without_training_aids
 from bidexhd.sim.physics_assist import AssistConfig
 from bidexhd.tasks.taskset import TaskSet
-from factories import benchmark_taskset_file
+from factories import knife_taskset_file
 
 
 @functools.cache
 def taskset() -> TaskSet:
     """Two knife pairs of (lift, utensil, shape): all Train."""
-    return TaskSet.load(benchmark_taskset_file(("lift", "utensil", "shape"), 2, min_group_size_for_test=99))
+    return TaskSet.load(knife_taskset_file(2))
 
 
 def test_scales_go_linearly_to_the_true_physics():

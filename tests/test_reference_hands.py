@@ -18,13 +18,13 @@ from bidexhd.sim.env_config import EnvConfig
 from bidexhd.sim.scene import build_scenes
 from bidexhd.tasks.taskset import TaskSet
 from bidexhd.utils.rotations import quat_distance
-from factories import benchmark_taskset_file
+from factories import knife_taskset_file
 
 
 @functools.cache
 def taskset() -> TaskSet:
     """Two knife pairs of (lift, utensil, shape): all Train."""
-    return TaskSet.load(benchmark_taskset_file(("lift", "utensil", "shape"), 2, min_group_size_for_test=99))
+    return TaskSet.load(knife_taskset_file(2))
 
 
 @functools.cache

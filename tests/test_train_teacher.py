@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import functools
 import json
 import os
@@ -17,7 +16,7 @@ from bidexhd.algorithms.teacher_config import TeacherConfig, parse_override
 from bidexhd.algorithms.train_teacher import resume_config, train_teacher
 from bidexhd.cli.main import build_parser, main
 from bidexhd.sim.env import BimanualEnv
-from factories import benchmark_taskset_file
+from factories import benchmark_taskset_file, read_metrics_rows
 
 GROUP = ("pour", "vessel", "vessel")
 
@@ -33,11 +32,6 @@ def tiny_config(**changes) -> TeacherConfig:
                 checkpoint_interval=1, hidden_sizes=(16, 16), mini_batches=2, learning_epochs=2,
                 env_overrides={"episode_length": 12})
     return TeacherConfig(**{**base, **changes})
-
-
-def read_rows(run_dir: Path) -> list[dict]:
-    with (run_dir / "metrics.csv").open() as f:
-        return list(csv.DictReader(f))
 
 
 @pytest.mark.parametrize("algo", ["ippo", "ppo", "mappo"])
@@ -56,7 +50,7 @@ def test_each_algorithm_writes_checkpoints_metrics_and_config(algo, tmp_path):
     last = payload["modules"][agents[0]]
     assert not torch.equal(first["policy"]["mean.weight"], last["policy"]["mean.weight"])  # it learns
     assert last["optimizer"]["state"] and last["observation_preprocessor"]["current_count"] > 1
-    rows = read_rows(tmp_path)
+    rows = read_metrics_rows(tmp_path)
     assert [r["iteration"] for r in rows] == ["1", "2"] and rows[-1]["env_steps"] == "32"
     assert {"r1@0.05", "r2@0.075", "r2@0.1", "mean_reward", "env_fps", "blowups"} <= set(rows[0])
     resolved = json.loads((tmp_path / "config.json").read_text())
@@ -90,7 +84,7 @@ def test_resume_restores_the_saved_state_and_continues(tmp_path):
         f.write("3,48,1.0,0,,,,,,,0,1,1,0\n")
     more = train_teacher(resume_config(tmp_path, iterations=3), tmp_path, resume=True, show_progress=False)
     assert more.iteration == 3 and more.env_steps == 3 * 2 * 8
-    assert [r["iteration"] for r in read_rows(tmp_path)] == ["1", "2", "3"]
+    assert [r["iteration"] for r in read_metrics_rows(tmp_path)] == ["1", "2", "3"]
 
 
 def test_a_cpu_budget_stops_the_run_with_a_checkpoint_and_a_resume_may_raise_it(tmp_path):
@@ -99,7 +93,7 @@ def test_a_cpu_budget_stops_the_run_with_a_checkpoint_and_a_resume_may_raise_it(
     assert not spent.interrupted and spent.iteration == 1  # the budget is checked after each iteration
     assert spent.checkpoint == latest_checkpoint(tmp_path)
     cpu_s = torch.load(spent.checkpoint, weights_only=True)["cpu_s"]
-    assert cpu_s > 0 and float(read_rows(tmp_path)[-1]["cpu_s"]) == pytest.approx(cpu_s, rel=0.5)
+    assert cpu_s > 0 and float(read_metrics_rows(tmp_path)[-1]["cpu_s"]) == pytest.approx(cpu_s, rel=0.5)
     raised = train_teacher(resume_config(tmp_path, iterations=3, cpu_budget_minutes=1e3), tmp_path, resume=True,
                            show_progress=False)
     assert raised.iteration == 3
@@ -143,7 +137,7 @@ def test_sigint_finishes_the_iteration_then_saves(tmp_path, monkeypatch):
     result = train_teacher(tiny_config(iterations=5, checkpoint_interval=0), tmp_path, show_progress=False)
     assert result.interrupted and result.iteration == 2 and len(calls) == 16
     assert latest_checkpoint(tmp_path).name == "iter_0000002.pt"
-    assert [r["iteration"] for r in read_rows(tmp_path)] == ["1", "2"]
+    assert [r["iteration"] for r in read_metrics_rows(tmp_path)] == ["1", "2"]
 
 
 def test_a_physics_blow_up_is_counted_and_the_run_goes_on(tmp_path, monkeypatch):
@@ -157,7 +151,7 @@ def test_a_physics_blow_up_is_counted_and_the_run_goes_on(tmp_path, monkeypatch)
 
     monkeypatch.setattr(BimanualEnv, "step", blowing_step)
     result = train_teacher(tiny_config(), tmp_path, show_progress=False)
-    assert result.iteration == 2 and sum(int(r["blowups"]) for r in read_rows(tmp_path)) == 1
+    assert result.iteration == 2 and sum(int(r["blowups"]) for r in read_metrics_rows(tmp_path)) == 1
     weights = torch.load(result.checkpoint, weights_only=True)["modules"]["left"]["policy"]
     assert all(torch.isfinite(v).all() for v in weights.values())
 
