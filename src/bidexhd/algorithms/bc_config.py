@@ -9,6 +9,7 @@ from bidexhd.algorithms.student_config import ImitationConfig
 from bidexhd.algorithms.teacher_config import TeacherConfig
 from bidexhd.sim.env_config import EnvConfig
 from bidexhd.sim.retarget import RetargetConfig
+from bidexhd.tasks.taskset import DEFAULT_TASKSET
 from bidexhd.utils.config_checks import check_count, check_counts
 
 
@@ -16,7 +17,7 @@ from bidexhd.utils.config_checks import check_count, check_counts
 class BCConfig(ImitationConfig):
     groups: tuple[tuple[str, str, str], ...] = ()
     """Restrict to these sub-task groups of the category (empty: all of them)."""
-    taskset: str = "tasks/grab_default.npz"
+    taskset: str = DEFAULT_TASKSET
     """Task-set file (`bidexhd tasks build`)."""
     settle_steps: int = 25
     """Control steps the replay holds the first frame's joints before the demonstration plays (the hands start at

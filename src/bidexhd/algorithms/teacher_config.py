@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from bidexhd.sim.env_config import EnvConfig, apply_overrides
+from bidexhd.tasks.taskset import DEFAULT_TASKSET
 from bidexhd.utils.config_checks import check_counts, check_number, check_sizes
 
 ALGOS = ("ippo", "ppo", "mappo")
@@ -22,7 +23,7 @@ class TeacherConfig:
     """ippo: one PPO learner per hand with its own critic (paper); ppo: one centralised learner over both
     hands' observations and the summed reward (BiDexHD-PPO baseline); mappo: per-hand actors with critics
     on the shared state (both observations side by side)."""
-    taskset: str = "tasks/grab_default.npz"
+    taskset: str = DEFAULT_TASKSET
     """Task-set file (`bidexhd tasks build`)."""
     group: tuple[str, str, str] = ("pour", "vessel", "vessel")
     """Sub-task group (verb, tool, object); the teacher trains on the group's Train tasks, env i → task i mod M."""

@@ -6,7 +6,7 @@ import argparse
 import os
 
 from bidexhd.cli.output import print_json, print_table
-from bidexhd.cli.tasks import DEFAULT_TASKSET
+from bidexhd.tasks.taskset import DEFAULT_TASKSET
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -6,7 +6,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-DEFAULT_TASKSET = "tasks/grab_default.npz"
+from bidexhd.tasks.taskset import DEFAULT_TASKSET
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

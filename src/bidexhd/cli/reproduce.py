@@ -6,7 +6,7 @@ import argparse
 
 from bidexhd.cli.output import parse_group, print_table
 from bidexhd.cli.run_dirs import writable_folder
-from bidexhd.cli.tasks import DEFAULT_TASKSET
+from bidexhd.tasks.taskset import DEFAULT_TASKSET
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

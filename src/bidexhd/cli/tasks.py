@@ -15,9 +15,7 @@ from bidexhd.cli.validate import add_parser as add_validate_parser
 from bidexhd.datasets.sources import load_source
 from bidexhd.tasks.builder import build_taskset
 from bidexhd.tasks.config import TaskBuildConfig
-from bidexhd.tasks.taskset import SPLITS, TaskSet
-
-DEFAULT_TASKSET = "tasks/grab_default.npz"
+from bidexhd.tasks.taskset import DEFAULT_TASKSET, SPLITS, TaskSet
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -8,8 +8,8 @@ from bidexhd.cli import train_student
 from bidexhd.cli.net_widths import parse_net
 from bidexhd.cli.output import parse_group, print_json
 from bidexhd.cli.run_dirs import writable_folder
-from bidexhd.cli.tasks import DEFAULT_TASKSET
 from bidexhd.sim.mujoco_warnings import MujocoWarnings
+from bidexhd.tasks.taskset import DEFAULT_TASKSET
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -9,7 +9,7 @@ from pathlib import Path
 from bidexhd.cli.net_widths import parse_student_net
 from bidexhd.cli.output import parse_group, print_json
 from bidexhd.cli.run_dirs import writable_folder
-from bidexhd.cli.tasks import DEFAULT_TASKSET
+from bidexhd.tasks.taskset import DEFAULT_TASKSET
 
 
 def _common(parser: argparse.ArgumentParser) -> None:

@@ -17,6 +17,7 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
+from bidexhd.tasks.taskset import DEFAULT_TASKSET
 from bidexhd.utils.config_checks import check_counts, check_sizes
 
 Group = tuple[str, str, str]
@@ -27,7 +28,7 @@ TEACHER_ROWS = (("ippo", "none"), ("ppo", "none"), ("ippo", "no-stage1"), ("ippo
 class ReproduceConfig:
     name: str
     """Preset name, recorded in the plan folder."""
-    taskset: str = "tasks/grab_default.npz"
+    taskset: str = DEFAULT_TASKSET
     """Task-set file (`bidexhd tasks build`)."""
     groups: tuple[Group, ...] | None = None
     """Sub-task groups to run (None: every group with Train tasks in the task set)."""

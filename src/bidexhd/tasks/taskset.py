@@ -25,6 +25,8 @@ FORMAT = "bidexhd-taskset"
 FORMAT_VERSION = 1
 SPLITS = ("train", "test_comb", "test_new")
 EXCLUDED = "excluded"
+DEFAULT_TASKSET = "tasks/grab_default.npz"
+"""Where `bidexhd tasks build` writes the default task set, and where every command looks for it."""
 """`Task.split` of a task in no split: replay validation marked it invalid (see `bidexhd.tasks.splits`)."""
 TRAJECTORY_KEYS = (
     "tool_pos", "tool_quat", "object_pos", "object_quat",
