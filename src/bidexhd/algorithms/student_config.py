@@ -9,7 +9,7 @@ from dataclasses import dataclass
 from typing import Any, Literal
 
 from bidexhd.sim.student_observations import K_CHOICES
-from bidexhd.utils.config_checks import check_counts, check_number, check_sizes
+from bidexhd.utils.config_checks import check_counts, check_number, check_sizes, config_from_mapping
 
 STUDENT_NETS = {"paper": (1024, 1024, 512, 512, 512, 256, 256), "cpu": (512, 512, 256), "tiny": (32, 32)}
 
@@ -43,7 +43,8 @@ class ImitationConfig:
     grad_norm_clip: float = 1.0
     """Global gradient-norm clip (public code: 1)."""
     hidden_sizes: tuple[int, ...] = STUDENT_NETS["cpu"]
-    """Head MLP widths after the 128-d PointNet embedding; public code (1024, 1024, 512, 512, 512, 256, 256)."""
+    """Head MLP widths after the 128-d PointNet embedding: a preset (paper, the public code's: 1024, 1024, 512, 512,
+    512, 256, 256; cpu: 512, 512, 256; tiny: 32, 32) or widths like 256,128."""
     activation: Literal["elu", "relu", "tanh"] = "elu"
     """Head activation (public code: ELU)."""
     checkpoint_interval: int = 100
@@ -74,9 +75,8 @@ class ImitationConfig:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]):
-        names = {f.name for f in dataclasses.fields(cls)}
-        return cls(**{k: v for k, v in data.items() if k in names})
+    def from_dict(cls, data: dict[str, Any], where: str | None = None):
+        return config_from_mapping(cls, data, where)
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2)

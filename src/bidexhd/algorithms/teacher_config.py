@@ -9,7 +9,7 @@ from typing import Any, Literal
 
 from bidexhd.sim.env_config import EnvConfig, apply_overrides
 from bidexhd.tasks.taskset import DEFAULT_TASKSET
-from bidexhd.utils.config_checks import check_counts, check_number, check_sizes
+from bidexhd.utils.config_checks import check_counts, check_number, check_sizes, config_from_mapping
 
 ALGOS = ("ippo", "ppo", "mappo")
 ABLATIONS = {"none": {}, "no-stage1": {"use_stage1": False}, "no-gc": {"use_grasp_centre": False},
@@ -34,8 +34,8 @@ class TeacherConfig:
     iterations: int = 1000
     """PPO iterations; each collects `rollouts` steps of every env and then updates."""
     hidden_sizes: tuple[int, ...] = NET_PRESETS["paper"]
-    """Actor and critic MLP widths (paper: 1024, 1024, 512, 512). `--net cpu` gives (256, 256, 128): on 2 CPU
-    cores the paper net's update costs several times the env stepping of 64 envs."""
+    """Actor and critic MLP widths: a preset (paper: 1024, 1024, 512, 512; cpu: 256, 256, 128; tiny: 32, 32) or
+    widths like 256,128. On 2 CPU cores the paper net's update costs several times the env stepping of 64 envs."""
     activation: Literal["elu", "relu", "tanh"] = "elu"
     """Hidden-layer activation (paper: ELU)."""
     init_std: float = 0.64
@@ -137,9 +137,8 @@ class TeacherConfig:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> TeacherConfig:
-        names = {f.name for f in dataclasses.fields(cls)}
-        return cls(**{k: v for k, v in data.items() if k in names})
+    def from_dict(cls, data: dict[str, Any], where: str | None = None) -> TeacherConfig:
+        return config_from_mapping(cls, data, where)
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2)

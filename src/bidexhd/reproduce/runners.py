@@ -1,25 +1,26 @@
 """What each kind of plan stage runs: the teacher, student and BC trainers, evaluation, the report.
 
 Training stages always pass resume=True: a run directory without checkpoints starts fresh, one with
-checkpoints (an interrupted stage) continues from its latest. Student and BC configs are built from the
-stage's values by the trainers' own config classes (imported when a stage runs), keeping the fields they have.
+checkpoints (an interrupted stage) continues from its latest. Configs are built from the stage's values by the
+trainers' own config classes (imported when a stage runs), refusing a key that is not one of their fields.
 """
 
 from __future__ import annotations
 
-import dataclasses
 import importlib
 
 from bidexhd.algorithms.evaluation_file import EVALUATION_FILE, write_evaluation
 from bidexhd.algorithms.run_lock import run_dir_lock
 from bidexhd.reproduce.plan import Runner, Stage
+from bidexhd.utils.config_checks import config_from_mapping
 
 
 def train_teacher_stage(stage: Stage, show_progress: bool) -> bool:
     from bidexhd.algorithms.teacher_config import TeacherConfig
     from bidexhd.algorithms.train_teacher import train_teacher
 
-    result = train_teacher(TeacherConfig(**stage.settings), stage.run_dir, resume=True, show_progress=show_progress)
+    config = config_from_mapping(TeacherConfig, stage.settings, f"reproduce stage {stage.name}")
+    result = train_teacher(config, stage.run_dir, resume=True, show_progress=show_progress)
     return not result.interrupted
 
 
@@ -27,8 +28,7 @@ def _contract_stage(config_module: str, config_class: str, train_module: str, tr
     def run(stage: Stage, show_progress: bool) -> bool:
         config_type = getattr(importlib.import_module(config_module), config_class)
         train = getattr(importlib.import_module(train_module), train_function)
-        names = {f.name for f in dataclasses.fields(config_type)}
-        config = config_type(**{k: v for k, v in stage.settings.items() if k in names})
+        config = config_from_mapping(config_type, stage.settings, f"reproduce stage {stage.name}")
         return not train(config, stage.run_dir, resume=True, show_progress=show_progress).interrupted
 
     return run

@@ -3,7 +3,9 @@ built, with the field's name, not as an IndexError deep inside a run."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Mapping
 from typing import Any
 
 from bidexhd.errors import ArgumentError
@@ -56,3 +58,13 @@ def check_sizes(config: Any, name: str) -> None:
     sizes = _value(config, name)
     if not sizes or any(isinstance(s, bool) or not isinstance(s, int) or s < 1 for s in sizes):
         raise ArgumentError(type(config).__name__, name, f"must be positive layer widths, got {sizes!r}")
+
+
+def config_from_mapping(cls: type, values: Mapping[str, Any], where: str | None = None) -> Any:
+    """`cls(**values)`, refusing a key that is not one of its fields by name (a dropped key would silently run
+    another experiment than the one written down); `where` names the file or stage the values came from."""
+    names = {f.name for f in dataclasses.fields(cls) if f.init}
+    unknown = sorted(set(values) - names)
+    if unknown:
+        raise ArgumentError(where or cls.__name__, unknown[0], f"is not a field of {cls.__name__}")
+    return cls(**values)

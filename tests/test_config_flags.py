@@ -1,0 +1,156 @@
+"""Flags generated from the config dataclasses: the fields are the only place defaults and help live."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+from dataclasses import dataclass
+from typing import Literal
+
+import pytest
+
+from bidexhd.algorithms.bc_config import BCConfig
+from bidexhd.algorithms.student_config import StudentConfig
+from bidexhd.algorithms.teacher_config import TeacherConfig
+from bidexhd.cli.config_flags import (
+    FlagSpec,
+    add_config_flags,
+    config_from_args,
+    field_default,
+    field_docs,
+    given_fields,
+    given_values,
+)
+from bidexhd.cli.main import build_parser
+from bidexhd.cli.train import config_from_args as teacher_config_from_args
+from bidexhd.cli.train_student import bc_config_from_args, student_config_from_args
+from bidexhd.errors import ArgumentError
+from bidexhd.reproduce.plan import Stage
+from bidexhd.reproduce.runners import RUNNERS
+
+COMMANDS = {("train", "teacher"): TeacherConfig, ("train", "student"): StudentConfig, ("train", "bc"): BCConfig}
+REQUIRED = {("train", "student"): ["--category", "lift", "--teachers", "runs/a"],
+            ("train", "bc"): ["--category", "lift"]}
+
+
+def subparser(command: tuple[str, ...]) -> argparse.ArgumentParser:
+    parser = build_parser()
+    for name in command:
+        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        parser = sub.choices[name]
+    return parser
+
+
+@pytest.mark.parametrize("command", COMMANDS, ids=" ".join)
+def test_every_field_flag_has_the_fields_default_and_docstring(command):
+    cls, parser = COMMANDS[command], subparser(command)
+    actions = {a.dest: a for a in parser._actions}
+    docs = field_docs(cls)
+    flagged = [f for f in dataclasses.fields(cls) if f.name in actions]
+    assert len(flagged) >= len(dataclasses.fields(cls)) - 1  # BC's nested retarget settings have none
+    for field in flagged:
+        action = actions[field.name]
+        assert action.default == field_default(field), field.name
+        assert action.help.replace("%%", "%") == docs[field.name], field.name
+
+
+def test_docstrings_are_read_from_the_source_including_base_classes():
+    docs = field_docs(BCConfig)
+    assert docs["num_envs"].startswith("Worlds of the rollouts that measure r1/r2")  # BC's own, not the base's
+    assert docs["k_future"].startswith("Future object positions")  # inherited from ImitationConfig
+    assert "\n" not in docs["hidden_sizes"] and "  " not in docs["hidden_sizes"]
+
+
+def test_bc_defaults_are_the_configs_they_once_drifted_from():
+    args = build_parser().parse_args(["train", "bc", "--category", "lift"])
+    assert args.num_envs == BCConfig().num_envs == 32
+    assert "--checkpoint-interval" in subparser(("train", "bc")).format_help()
+    assert "(default: 50)" in " ".join(subparser(("train", "bc")).format_help().split())
+
+
+@pytest.mark.parametrize("command", COMMANDS, ids=" ".join)
+def test_no_flags_give_the_default_config(command):
+    args = build_parser().parse_args([*command, *REQUIRED.get(command, [])])
+    build = {"teacher": teacher_config_from_args, "student": student_config_from_args,
+             "bc": bc_config_from_args}[command[1]]
+    extra = {"category": "lift", "teachers": ("runs/a",)} if command[1] == "student" else (
+        {"category": "lift"} if command[1] == "bc" else {})
+    assert build(args) == dataclasses.replace(COMMANDS[command](), **extra)
+    assert given_fields(args) == set(extra)
+
+
+def test_existing_flag_spellings_still_parse():
+    args = build_parser().parse_args(["train", "teacher", "--group", "(lift, vessel, figure)", "--net", "tiny",
+                                      "--env", "episode_length=12", "--env", "reward.gate=or", "--backend", "cpu",
+                                      "--torch-threads", "0", "--nthread", "none", "--iterations", "3"])
+    config = teacher_config_from_args(args)
+    assert config.group == ("lift", "vessel", "figure") and config.hidden_sizes == (32, 32)
+    assert config.env_overrides == {"episode_length": 12, "reward.gate": "or", "backend": "cpu"}
+    assert config.torch_threads is None and config.nthread is None and config.iterations == 3
+    assert given_values(args, ("iterations", "checkpoint_interval")) == {"iterations": 3}
+    bc = bc_config_from_args(build_parser().parse_args(
+        ["train", "bc", "--category", "lift", "--group", "(lift, vessel, figure)", "--group", "lift,utensil,shape"]))
+    assert bc.groups == (("lift", "vessel", "figure"), ("lift", "utensil", "shape"))
+
+
+@dataclass(kw_only=True)
+class Example:
+    mode: Literal["fast", "slow"] = "fast"
+    """How to run."""
+    sizes: tuple[int, ...] = (1, 2)
+    """Any number of sizes."""
+    pair: tuple[float, float] = (0.5, 1.5)
+    """Exactly two numbers."""
+    limit: int | None = 4
+    """A limit; none for no limit (100% of it)."""
+    verbose: bool = False
+    """Print more."""
+    name: str = "x"
+    """A name."""
+
+
+def example_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="example")
+    add_config_flags(parser, Example, {"name": FlagSpec(flag="--title")})
+    return parser
+
+
+def test_types_map_to_argparse_forms():
+    args = example_parser().parse_args(["--mode", "slow", "--sizes", "3", "4", "5", "--pair", "1", "2",
+                                        "--limit", "none", "--verbose", "--title", "y"])
+    assert config_from_args(Example, args) == Example(mode="slow", sizes=(3, 4, 5), pair=(1.0, 2.0), limit=None,
+                                                      verbose=True, name="y")
+    assert config_from_args(Example, example_parser().parse_args(["--no-verbose"])) == Example()
+    assert "100% of it" in example_parser().format_help()  # a % in a docstring does not break the help
+
+
+@pytest.mark.parametrize("argv", [["--mode", "medium"], ["--pair", "1"], ["--limit", "many"]])
+def test_bad_values_are_refused_naming_the_flag(argv, capsys):
+    with pytest.raises(SystemExit):
+        example_parser().parse_args(argv)
+    assert argv[0] in capsys.readouterr().err
+
+
+def test_a_field_without_a_docstring_is_an_error():
+    @dataclass
+    class Undocumented:
+        count: int = 1
+
+    with pytest.raises(TypeError, match=r"Undocumented\.count has no docstring"):
+        add_config_flags(argparse.ArgumentParser(), Undocumented)
+
+
+@pytest.mark.parametrize("cls", [TeacherConfig, StudentConfig, BCConfig])
+def test_saved_configs_with_an_unknown_key_are_refused_by_name(cls):
+    saved = cls().to_dict()
+    assert cls.from_dict(saved) == cls()
+    with pytest.raises(ArgumentError, match=r"^run/checkpoint\.pt\.learning_rat: is not a field of "):
+        cls.from_dict({**saved, "learning_rat": 1e-3}, "run/checkpoint.pt")
+
+
+def test_a_reproduce_stage_with_an_unknown_key_is_refused_by_name(tmp_path):
+    stage = Stage("student/lift-ippo-k5", "student", tmp_path, {"category": "lift", "num_point": 128})
+    with pytest.raises(ArgumentError,
+                       match=r"reproduce stage student/lift-ippo-k5\.num_point: is not a field of StudentConfig"):
+        RUNNERS["student"](stage, False)
+    assert not any(tmp_path.iterdir())  # refused before the run started
