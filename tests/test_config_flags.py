@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import subprocess
+import sys
 from dataclasses import dataclass
 from typing import Literal
 
@@ -38,6 +40,7 @@ def subparser(command: tuple[str, ...]) -> argparse.ArgumentParser:
     for name in command:
         sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
         parser = sub.choices[name]
+    parser.ensure_flags()
     return parser
 
 
@@ -154,3 +157,10 @@ def test_a_reproduce_stage_with_an_unknown_key_is_refused_by_name(tmp_path):
                        match=r"reproduce stage student/lift-ippo-k5\.num_point: is not a field of StudentConfig"):
         RUNNERS["student"](stage, False)
     assert not any(tmp_path.iterdir())  # refused before the run started
+
+
+def test_the_config_modules_load_only_when_their_command_runs():
+    code = ("import sys; from bidexhd.cli.main import build_parser; build_parser(); "
+            "print(sorted(m for m in sys.modules if m.endswith('_config') or m in ('torch', 'mujoco')))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert "torch" not in out and "bidexhd.algorithms.teacher_config" not in out, out

@@ -12,10 +12,11 @@ import pytest
 import torch
 
 from bidexhd.algorithms.checkpoint import latest_checkpoint
-from bidexhd.algorithms.teacher_config import TeacherConfig, parse_override
+from bidexhd.algorithms.teacher_config import TeacherConfig
 from bidexhd.algorithms.train_teacher import resume_config, train_teacher
 from bidexhd.cli.main import build_parser, main
 from bidexhd.sim.env import BimanualEnv
+from bidexhd.utils.overrides import parse_override
 from factories import benchmark_taskset_file, read_metrics_rows
 
 GROUP = ("pour", "vessel", "vessel")

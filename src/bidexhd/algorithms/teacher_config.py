@@ -142,14 +142,3 @@ class TeacherConfig:
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2)
-
-
-def parse_override(text: str) -> tuple[str, Any]:
-    """'reward.gate=or' -> ('reward.gate', 'or'); values are JSON where they parse ('true', '200', '0.1')."""
-    key, sep, raw = text.partition("=")
-    if not sep or not key:
-        raise ValueError(f"env override '{text}' is not KEY=VALUE")
-    try:
-        return key.strip(), json.loads(raw)
-    except json.JSONDecodeError:
-        return key.strip(), raw

@@ -32,10 +32,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def bench_env_command(args: argparse.Namespace) -> int:
     import torch
 
-    from bidexhd.algorithms.teacher_config import parse_override
     from bidexhd.sim.bench import bench_env
     from bidexhd.sim.env_config import EnvConfig, apply_overrides
     from bidexhd.tasks.taskset import TaskSet
+    from bidexhd.utils.overrides import parse_override
 
     torch.set_num_threads(args.torch_threads)
     config = apply_overrides(EnvConfig(), dict(parse_override(text) for text in args.env))

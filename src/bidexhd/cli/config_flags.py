@@ -42,6 +42,34 @@ class FlagSpec:
     """Placeholder shown in the usage line."""
 
 
+class DeferredFlagsParser(argparse.ArgumentParser):
+    """A parser whose flags are added when it is first used (parsing, usage, help). Config flags need their
+    config's module, which imports torch and MuJoCo; importing every command's would slow every `bidexhd` call."""
+
+    def __init__(self, *args: Any, **kwargs: Any):
+        super().__init__(*args, **kwargs)
+        self._deferred: list[Callable[[argparse.ArgumentParser], None]] = []
+
+    def defer(self, add_flags: Callable[[argparse.ArgumentParser], None]) -> None:
+        self._deferred.append(add_flags)
+
+    def ensure_flags(self) -> None:
+        while self._deferred:
+            self._deferred.pop(0)(self)
+
+    def parse_known_args(self, args=None, namespace=None):
+        self.ensure_flags()
+        return super().parse_known_args(args, namespace)
+
+    def format_usage(self) -> str:
+        self.ensure_flags()
+        return super().format_usage()
+
+    def format_help(self) -> str:
+        self.ensure_flags()
+        return super().format_help()
+
+
 def field_docs(cls: type) -> dict[str, str]:
     """Field name → the docstring under its annotation, for `cls` and its dataclass bases."""
     docs: dict[str, str] = {}

@@ -4,14 +4,21 @@ from __future__ import annotations
 
 import argparse
 
-from bidexhd.algorithms.teacher_config import TeacherConfig, parse_override
 from bidexhd.cli import train_student
-from bidexhd.cli.config_flags import FlagSpec, add_config_flags, flag_names, given_values, threads_or_default
+from bidexhd.cli.config_flags import (
+    DeferredFlagsParser,
+    FlagSpec,
+    add_config_flags,
+    flag_names,
+    given_values,
+    threads_or_default,
+)
 from bidexhd.cli.config_flags import config_from_args as config_from_args_of
 from bidexhd.cli.net_widths import parse_net
 from bidexhd.cli.output import parse_group, print_json
 from bidexhd.cli.run_dirs import writable_folder
 from bidexhd.sim.mujoco_warnings import MujocoWarnings
+from bidexhd.utils.overrides import parse_override
 
 TEACHER_FLAGS = {
     "group": FlagSpec(parse=parse_group, metavar='"(VERB, TOOL, OBJECT)"'),
@@ -26,11 +33,19 @@ RESUMED_TEACHER_FLAGS = ("iterations", "checkpoint_interval", "cpu_budget_minute
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     train = subparsers.add_parser("train", help="train policies")
-    commands = train.add_subparsers(dest="train_command", required=True)
+    commands = train.add_subparsers(dest="train_command", required=True, parser_class=DeferredFlagsParser)
     teacher = commands.add_parser(
         "teacher", help="train one sub-task group's teacher on its Train tasks",
         description="Train a BiDexHD teacher. Writes RUN_DIR/config.json, metrics.csv, tensorboard/, skrl/ and "
                     "checkpoints/iter_*.pt; Ctrl-C saves a checkpoint; --resume continues from the latest one.")
+    teacher.defer(add_teacher_flags)
+    teacher.set_defaults(handler=teacher_command)
+    train_student.register(commands)  # `train student` and `train bc`
+
+
+def add_teacher_flags(teacher: argparse.ArgumentParser) -> None:
+    from bidexhd.algorithms.teacher_config import TeacherConfig
+
     add_config_flags(teacher, TeacherConfig, TEACHER_FLAGS)
     teacher.add_argument("--backend", choices=("cpu", "warp"), default=None,
                          help="physics: cpu (mujoco.rollout; default) or warp (MuJoCo Warp on --device; warp extra); "
@@ -42,11 +57,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                               f"{flag_names(RESUMED_TEACHER_FLAGS, TEACHER_FLAGS)} change it")
     teacher.add_argument("--no-progress", action="store_true", help="no progress bar")
     teacher.add_argument("--json", action="store_true", help="print the result as JSON")
-    teacher.set_defaults(handler=teacher_command)
-    train_student.register(commands)  # `train student` and `train bc`
 
 
-def config_from_args(args: argparse.Namespace) -> TeacherConfig:
+def config_from_args(args: argparse.Namespace):
+    from bidexhd.algorithms.teacher_config import TeacherConfig
+
     overrides = {**args.env_overrides, **({"backend": args.backend} if args.backend else {})}
     return config_from_args_of(TeacherConfig, args, env_overrides=overrides)
 

@@ -6,9 +6,6 @@ import argparse
 import os
 from pathlib import Path
 
-from bidexhd.algorithms.bc_config import BCConfig
-from bidexhd.algorithms.student_config import StudentConfig
-from bidexhd.algorithms.teacher_config import parse_override
 from bidexhd.cli.config_flags import (
     FlagSpec,
     add_config_flags,
@@ -20,11 +17,10 @@ from bidexhd.cli.config_flags import (
 from bidexhd.cli.net_widths import parse_student_net
 from bidexhd.cli.output import parse_group, print_json
 from bidexhd.cli.run_dirs import writable_folder
-from bidexhd.sim.student_observations import K_CHOICES
+from bidexhd.utils.overrides import parse_override
 
 IMITATION_FLAGS = {
     "category": FlagSpec(required=True),
-    "k_future": FlagSpec(choices=K_CHOICES),
     "hidden_sizes": FlagSpec(flag="--net", parse=parse_student_net, metavar="NET"),
     "torch_threads": FlagSpec(parse=threads_or_default),
 }
@@ -55,8 +51,7 @@ def register(commands: argparse._SubParsersAction) -> None:
         description="Train one category's student by DAgger: the students act, each env's teacher labels. Writes "
                     "RUN_DIR/config.json, metrics.csv, tensorboard/ and checkpoints/iter_*.pt; Ctrl-C saves a "
                     "checkpoint; --resume continues from the latest one.")
-    add_config_flags(student, StudentConfig, STUDENT_FLAGS)
-    _run_flags(student)
+    student.defer(add_student_flags)
     student.set_defaults(handler=student_command)
 
     bc = commands.add_parser(
@@ -64,12 +59,34 @@ def register(commands: argparse._SubParsersAction) -> None:
         description="Retarget a category's Train demonstrations, replay the joint trajectories in the simulator to "
                     "collect (observation, action) pairs (RUN_DIR/bc_dataset.npz), and clone them; the run directory "
                     "has the students' layout and `bidexhd evaluate` accepts it.")
-    add_config_flags(bc, BCConfig, BC_FLAGS, skip=BC_SKIP)
-    _run_flags(bc)
+    bc.defer(add_bc_flags)
     bc.set_defaults(handler=bc_command)
 
 
-def student_config_from_args(args: argparse.Namespace) -> StudentConfig:
+def with_k_choices(specs: dict[str, FlagSpec]) -> dict[str, FlagSpec]:
+    """`specs` with --k-future limited to the horizons the student observation supports."""
+    from bidexhd.sim.student_observations import K_CHOICES
+
+    return {**specs, "k_future": FlagSpec(choices=K_CHOICES)}
+
+
+def add_student_flags(student: argparse.ArgumentParser) -> None:
+    from bidexhd.algorithms.student_config import StudentConfig
+
+    add_config_flags(student, StudentConfig, with_k_choices(STUDENT_FLAGS))
+    _run_flags(student)
+
+
+def add_bc_flags(bc: argparse.ArgumentParser) -> None:
+    from bidexhd.algorithms.bc_config import BCConfig
+
+    add_config_flags(bc, BCConfig, with_k_choices(BC_FLAGS), skip=BC_SKIP)
+    _run_flags(bc)
+
+
+def student_config_from_args(args: argparse.Namespace):
+    from bidexhd.algorithms.student_config import StudentConfig
+
     return config_from_args(StudentConfig, args)
 
 
@@ -89,7 +106,9 @@ def student_command(args: argparse.Namespace) -> int:
     return report(result, args.json)
 
 
-def bc_config_from_args(args: argparse.Namespace) -> BCConfig:
+def bc_config_from_args(args: argparse.Namespace):
+    from bidexhd.algorithms.bc_config import BCConfig
+
     return config_from_args(BCConfig, args, skip=BC_SKIP)
 
 
