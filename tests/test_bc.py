@@ -11,7 +11,7 @@ import torch
 
 from bidexhd.algorithms.bc_config import BCConfig
 from bidexhd.algorithms.bc_dataset import BCDataset, actions_for_targets, collect_bc_dataset
-from bidexhd.algorithms.evaluate import evaluate_checkpoint
+from bidexhd.algorithms.policy_kinds import evaluate_checkpoint
 from bidexhd.algorithms.train_bc import DATASET, train_bc
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.env_config import EnvConfig

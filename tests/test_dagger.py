@@ -12,7 +12,7 @@ import pytest
 import torch
 
 from bidexhd.algorithms.checkpoint import latest_checkpoint
-from bidexhd.algorithms.evaluate import evaluate_checkpoint
+from bidexhd.algorithms.policy_kinds import evaluate_checkpoint
 from bidexhd.algorithms.student_config import StudentConfig
 from bidexhd.algorithms.teacher_pool import TeacherPool, check_compatible, load_teacher_runs
 from bidexhd.algorithms.train_student import resume_student_config, train_student

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import pytest
 
-from bidexhd.algorithms.evaluate import SCHEMA_VERSION, evaluate_checkpoint
+from bidexhd.algorithms.evaluate import SCHEMA_VERSION
+from bidexhd.algorithms.policy_kinds import evaluate_checkpoint
 from bidexhd.algorithms.train_teacher import train_teacher
 from bidexhd.cli.main import main
 from bidexhd.tasks.taskset import SPLITS, TaskSet

@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 import math
+from pathlib import Path
 
 import mujoco
 import numpy as np
@@ -203,7 +204,7 @@ def test_reference_state_starts_pose_the_hands_and_advance_the_clock():
 
 def test_evaluation_config_never_starts_from_a_reference_state(monkeypatch):
     """evaluate_checkpoint zeroes reference_start_share and the physics assist whatever the teacher trained with."""
-    from bidexhd.algorithms import evaluate
+    from bidexhd.algorithms import evaluate, policy_kinds
 
     seen = []
 
@@ -220,13 +221,13 @@ def test_evaluation_config_never_starts_from_a_reference_state(monkeypatch):
     config = TeacherConfig(taskset="x.npz", env_overrides={"action_mode": "residual", "reference_start_share": 0.7,
                                                            "assist.gravity": 0.0, "assist.steps": 100})
     assert math.isclose(config.env_config().reference_start_share, 0.7) and config.env_config().assist.active
-    monkeypatch.setattr(evaluate, "resolve_checkpoint", lambda path: path)
-    monkeypatch.setattr(evaluate, "load_checkpoint", lambda path: {"config": config.to_dict(), "modules": {},
+    monkeypatch.setattr(policy_kinds, "resolve_checkpoint", lambda path: Path(path))
+    monkeypatch.setattr(policy_kinds, "load_checkpoint", lambda path: {"config": config.to_dict(), "modules": {},
                                                                    "iteration": 1, "env_steps": 1})
     monkeypatch.setattr(evaluate.TaskSet, "load", lambda path: taskset())
     monkeypatch.setattr(evaluate, "TeacherRun", lambda *args: None)
     cfg = dataclasses.replace(config, group=taskset().tasks[0].group)
     monkeypatch.setattr(evaluate.TeacherConfig, "from_dict", classmethod(lambda cls, data: cfg))
     with pytest.raises(Stop):
-        evaluate.evaluate_checkpoint("run", episodes=1)
+        policy_kinds.evaluate_checkpoint("run", episodes=1)
     assert seen == [(0.0, False)]

@@ -141,7 +141,7 @@ def test_cli_writes_both_files_and_reports_errors(runs, tmp_path, capsys):
 
 @pytest.mark.slow
 def test_rollout_videos_of_a_real_teacher_are_linked_and_embedded(tmp_path):
-    from bidexhd.algorithms.evaluate import evaluate_checkpoint
+    from bidexhd.algorithms.policy_kinds import evaluate_checkpoint
     from bidexhd.algorithms.train_teacher import train_teacher
     from bidexhd.report.media import RenderOptions
     from test_train_teacher import tiny_config

@@ -11,8 +11,9 @@ from pathlib import Path
 import pytest
 import torch
 
+from bidexhd.algorithms.agents import TEACHER_ALGORITHMS
 from bidexhd.algorithms.checkpoint import latest_checkpoint
-from bidexhd.algorithms.teacher_config import TeacherConfig
+from bidexhd.algorithms.teacher_config import ALGOS, TeacherConfig
 from bidexhd.algorithms.train_teacher import resume_config, train_teacher
 from bidexhd.cli.main import build_parser, main
 from bidexhd.sim.env import BimanualEnv
@@ -35,7 +36,11 @@ def tiny_config(**changes) -> TeacherConfig:
     return TeacherConfig(**{**base, **changes})
 
 
-@pytest.mark.parametrize("algo", ["ippo", "ppo", "mappo"])
+def test_every_algorithm_of_the_config_has_a_builder():
+    assert set(TEACHER_ALGORITHMS) == set(ALGOS)
+
+
+@pytest.mark.parametrize("algo", list(TEACHER_ALGORITHMS))
 def test_each_algorithm_writes_checkpoints_metrics_and_config(algo, tmp_path):
     result = train_teacher(tiny_config(algo=algo), tmp_path, show_progress=False)
     assert not result.interrupted and result.iteration == 2 and result.env_steps == 2 * 2 * 8

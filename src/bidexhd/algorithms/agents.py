@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -59,65 +60,88 @@ def _scaler(config: TeacherConfig, space, device) -> dict[str, Any]:
     return {"size": space, "device": device} if config.normalize_observations else {}
 
 
+Builder = Callable[[TeacherConfig, BimanualEnv, dict[str, Any], bool], Teacher]
+
+
 def build_teacher(config: TeacherConfig, env: BimanualEnv, log_dir: str | Path | None = None,
                   write_interval: int = 0, memory: bool = True) -> Teacher:
     """The agent for `config.algo`, initialised (skrl `init`). skrl writes its own TensorBoard scalars under
     `log_dir/skrl` every `write_interval` steps (0: not at all); skrl's checkpointing stays off (ours replaces it)."""
-    device = torch.device(config.device)
     experiment = ExperimentCfg(directory=str(log_dir or "."), experiment_name="skrl", write_interval=write_interval,
                                checkpoint_interval=0)
-    common = _common_cfg(config, experiment)
+    return TEACHER_ALGORITHMS[config.algo](config, env, _common_cfg(config, experiment), memory)
+
+
+def _centralised_ppo(config: TeacherConfig, env: BimanualEnv, common: dict[str, Any], memory: bool) -> Teacher:
+    """One PPO learner on both hands' observations side by side and the summed reward."""
+    device = torch.device(config.device)
     sizes, act, std = config.hidden_sizes, config.activation, config.init_std
     normalize = RunningStandardScaler if config.normalize_observations else None
-    if config.algo == "ppo":
-        view = CentralisedEnv(env)
-        models = {"policy": Policy(view.observation_space, view.action_space, sizes, act, std, device),
-                  "value": Value(view.observation_space, sizes, act, device=device)}
-        cfg = PPO_CFG(**common, observation_preprocessor=normalize,
-                      observation_preprocessor_kwargs=_scaler(config, view.observation_space, device))
-        agent = PPO(models=models, memory=RandomMemory(memory_size=config.rollouts, num_envs=env.num_envs,
-                                                       device=device) if memory else None,
-                    observation_space=view.observation_space, action_space=view.action_space, device=device, cfg=cfg)
-        agent.init()
-        if config.optimizer == "adamw":
-            agent.optimizer, agent.scheduler = _adamw(agent.optimizer, cfg.learning_rate_scheduler[0],
-                                                      cfg.learning_rate_scheduler_kwargs[0])
-            agent.checkpoint_modules["optimizer"] = agent.optimizer
-        return Teacher(agent, view, multi_agent=False)
-
-    shared = config.algo == "mappo"
-    view = MultiAgentEnv(env, shared_state=shared)
-    models = {}
-    for uid in view.possible_agents:
-        obs_space, state_space = view.observation_spaces[uid], view.state_spaces[uid]
-        value = (Value(state_space, sizes, act, input_key="states", device=device) if shared
-                 else Value(obs_space, sizes, act, device=device))
-        models[uid] = {"policy": Policy(obs_space, view.action_spaces[uid], sizes, act, std, device), "value": value}
-    preprocessors = dict(observation_preprocessor=normalize,
-                         observation_preprocessor_kwargs=_scaler(config, view.observation_spaces["left"], device))
-    if shared:  # MAPPO's critic reads the state: normalise it too
-        preprocessors.update(state_preprocessor=normalize,
-                             state_preprocessor_kwargs=_scaler(config, view.state_spaces["left"], device))
-    # skrl's expand() reads an empty dict as a per-agent mapping missing its agents: give kwargs per agent
-    kwargs = {name: {uid: value for uid in view.possible_agents}
-              for name, value in {**common, **preprocessors}.items() if isinstance(value, dict)}
-    for name in ("observation_preprocessor_kwargs", "state_preprocessor_kwargs", "value_preprocessor_kwargs",
-                 "learning_rate_scheduler_kwargs"):
-        kwargs.setdefault(name, {uid: {} for uid in view.possible_agents})
-    cls, cfg_cls = (MAPPO, MAPPO_CFG) if shared else (IPPO, IPPO_CFG)
-    memories = ({uid: RandomMemory(memory_size=config.rollouts, num_envs=env.num_envs, device=device)
-                 for uid in view.possible_agents} if memory else None)
-    agent = cls(possible_agents=view.possible_agents, models=models, memories=memories,
-                observation_spaces=view.observation_spaces, state_spaces=view.state_spaces,
-                action_spaces=view.action_spaces, device=device, cfg=cfg_cls(**{**common, **preprocessors, **kwargs}))
+    view = CentralisedEnv(env)
+    models = {"policy": Policy(view.observation_space, view.action_space, sizes, act, std, device),
+              "value": Value(view.observation_space, sizes, act, device=device)}
+    cfg = PPO_CFG(**common, observation_preprocessor=normalize,
+                  observation_preprocessor_kwargs=_scaler(config, view.observation_space, device))
+    agent = PPO(models=models, memory=RandomMemory(memory_size=config.rollouts, num_envs=env.num_envs,
+                                                   device=device) if memory else None,
+                observation_space=view.observation_space, action_space=view.action_space, device=device, cfg=cfg)
     agent.init()
     if config.optimizer == "adamw":
+        agent.optimizer, agent.scheduler = _adamw(agent.optimizer, cfg.learning_rate_scheduler[0],
+                                                  cfg.learning_rate_scheduler_kwargs[0])
+        agent.checkpoint_modules["optimizer"] = agent.optimizer
+    return Teacher(agent, view, multi_agent=False)
+
+
+def _per_hand(shared: bool) -> Builder:
+    """IPPO (each hand's critic on its own observation) or, `shared`, MAPPO (critics on both observations)."""
+
+    def build(config: TeacherConfig, env: BimanualEnv, common: dict[str, Any], memory: bool) -> Teacher:
+        device = torch.device(config.device)
+        sizes, act, std = config.hidden_sizes, config.activation, config.init_std
+        normalize = RunningStandardScaler if config.normalize_observations else None
+        view = MultiAgentEnv(env, shared_state=shared)
+        models = {}
         for uid in view.possible_agents:
-            agent.optimizers[uid], agent.schedulers[uid] = _adamw(
-                agent.optimizers[uid], agent.cfg.learning_rate_scheduler[uid][0],
-                agent.cfg.learning_rate_scheduler_kwargs[uid][0])
-            agent.checkpoint_modules[uid]["optimizer"] = agent.optimizers[uid]
-    return Teacher(agent, view, multi_agent=True)
+            obs_space, state_space = view.observation_spaces[uid], view.state_spaces[uid]
+            value = (Value(state_space, sizes, act, input_key="states", device=device) if shared
+                     else Value(obs_space, sizes, act, device=device))
+            models[uid] = {"policy": Policy(obs_space, view.action_spaces[uid], sizes, act, std, device),
+                           "value": value}
+        preprocessors = dict(observation_preprocessor=normalize,
+                             observation_preprocessor_kwargs=_scaler(config, view.observation_spaces["left"], device))
+        if shared:  # MAPPO's critic reads the state: normalise it too
+            preprocessors.update(state_preprocessor=normalize,
+                                 state_preprocessor_kwargs=_scaler(config, view.state_spaces["left"], device))
+        # skrl's expand() reads an empty dict as a per-agent mapping missing its agents: give kwargs per agent
+        kwargs = {name: {uid: value for uid in view.possible_agents}
+                  for name, value in {**common, **preprocessors}.items() if isinstance(value, dict)}
+        for name in ("observation_preprocessor_kwargs", "state_preprocessor_kwargs", "value_preprocessor_kwargs",
+                     "learning_rate_scheduler_kwargs"):
+            kwargs.setdefault(name, {uid: {} for uid in view.possible_agents})
+        cls, cfg_cls = (MAPPO, MAPPO_CFG) if shared else (IPPO, IPPO_CFG)
+        memories = ({uid: RandomMemory(memory_size=config.rollouts, num_envs=env.num_envs, device=device)
+                     for uid in view.possible_agents} if memory else None)
+        agent = cls(possible_agents=view.possible_agents, models=models, memories=memories,
+                    observation_spaces=view.observation_spaces, state_spaces=view.state_spaces,
+                    action_spaces=view.action_spaces, device=device,
+                    cfg=cfg_cls(**{**common, **preprocessors, **kwargs}))
+        agent.init()
+        if config.optimizer == "adamw":
+            for uid in view.possible_agents:
+                agent.optimizers[uid], agent.schedulers[uid] = _adamw(
+                    agent.optimizers[uid], agent.cfg.learning_rate_scheduler[uid][0],
+                    agent.cfg.learning_rate_scheduler_kwargs[uid][0])
+                agent.checkpoint_modules[uid]["optimizer"] = agent.optimizers[uid]
+        return Teacher(agent, view, multi_agent=True)
+
+    return build
+
+
+TEACHER_ALGORITHMS: dict[str, Builder] = {"ippo": _per_hand(shared=False), "ppo": _centralised_ppo,
+                                          "mappo": _per_hand(shared=True)}
+"""`TeacherConfig.algo` -> the builder of its skrl agent: a new algorithm is an entry here and a name in
+`teacher_config.Algo`."""
 
 
 def _adamw(adam: torch.optim.Optimizer, scheduler_class, scheduler_kwargs: dict):

@@ -4,7 +4,8 @@ Each split gets its own env batch of M tasks × `episodes` envs (env i → task 
 mean actions until every env has finished one episode; only that first episode counts, so each task has
 exactly `episodes` episodes. Reported averages are unweighted means over tasks (the paper's convention).
 A teacher is evaluated on its group's tasks, a student or BC policy on its category's groups
-(`evaluate_student.py`); the split, episode and JSON code below is shared.
+(`evaluate_student.py`); `policy_kinds.evaluate_checkpoint` picks by the checkpoint's kind. The split,
+episode and JSON code below is shared.
 
 JSON schema (`schema_version` 1):
 
@@ -43,7 +44,6 @@ import torch
 from torch import Tensor
 from tqdm import tqdm
 
-from bidexhd.algorithms.checkpoint import load_checkpoint, resolve_checkpoint
 from bidexhd.algorithms.evaluation_file import run_directory
 from bidexhd.algorithms.run_log import metric_keys
 from bidexhd.algorithms.teacher_config import TeacherConfig
@@ -57,17 +57,9 @@ SCHEMA_VERSION = 1
 Policy = Callable[[dict[str, Tensor]], dict[str, Tensor]]
 
 
-def evaluate_checkpoint(checkpoint: str | Path, *, taskset: str | Path | None = None, episodes: int = 4,
-                        nthread: int | None = None, seed: int = 0, show_progress: bool = False) -> dict[str, Any]:
-    if episodes < 1:
-        raise ValueError("episodes must be at least 1")
-    path = resolve_checkpoint(checkpoint)
-    payload = load_checkpoint(path)
-    if payload.get("policy", "teacher") != "teacher":
-        from bidexhd.algorithms.evaluate_student import evaluate_student
-
-        return evaluate_student(path, payload, taskset=taskset, episodes=episodes, nthread=nthread, seed=seed,
-                                show_progress=show_progress)
+def evaluate_teacher(path: Path, payload: dict[str, Any], *, taskset: str | Path | None = None, episodes: int = 4,
+                     nthread: int | None = None, seed: int = 0, show_progress: bool = False) -> dict[str, Any]:
+    """The evaluation of a teacher checkpoint (`policy_kinds.evaluate_checkpoint` reads and dispatches it)."""
     config = TeacherConfig.from_dict(payload["config"])
     if config.torch_threads:
         torch.set_num_threads(config.torch_threads)

@@ -24,6 +24,7 @@ from bidexhd.algorithms.evaluate import (
     require_run_tasks,
     run_groups,
 )
+from bidexhd.algorithms.policy_kinds import POLICY_KINDS
 from bidexhd.algorithms.student_policy import build_students, student_actions
 from bidexhd.algorithms.student_run import group_tasks
 from bidexhd.algorithms.teacher_config import TeacherConfig
@@ -33,21 +34,9 @@ from bidexhd.tasks.fingerprint import taskset_fingerprint
 from bidexhd.tasks.taskset import SPLITS, Task, TaskSet
 
 
-def config_class(kind: str) -> type:
-    if kind == "student":
-        from bidexhd.algorithms.student_config import StudentConfig
-
-        return StudentConfig
-    if kind == "bc":
-        from bidexhd.algorithms.bc_config import BCConfig
-
-        return BCConfig
-    raise ValueError(f"field 'policy': unknown policy kind '{kind}' (teacher, student or bc)")
-
-
 def load_students(payload: dict[str, Any]) -> tuple[Any, torch.nn.ModuleDict]:
     """(the run's config, both sides' policies in eval mode) from a student or BC checkpoint."""
-    config = config_class(payload["policy"]).from_dict(payload["config"])
+    config = POLICY_KINDS[payload["policy"]].config_class().from_dict(payload["config"])
     students = build_students(PROPRIO_SIZE + 3 * config.k_future, config.num_points, config.hidden_sizes,
                               config.activation)
     restore_modules({side: {"policy": students[side]} for side in students}, payload["modules"])

@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from bidexhd.algorithms.evaluate import Policy
 from bidexhd.sim.env import BimanualEnv
@@ -44,31 +45,40 @@ def baseline_policy(baseline: str, seed: int = 0) -> RolloutPolicy:
 
 def checkpoint_policy(checkpoint: str | Path, seed: int = 0) -> RolloutPolicy:
     from bidexhd.algorithms.checkpoint import load_checkpoint, resolve_checkpoint
-    from bidexhd.algorithms.teacher_config import TeacherConfig
+    from bidexhd.algorithms.policy_kinds import policy_kind
 
     path = resolve_checkpoint(checkpoint)
     payload = load_checkpoint(path)
-    kind = payload.get("policy", "teacher")
-    if kind == "teacher":
-        from bidexhd.algorithms.teacher_pool import TeacherPool, TeacherRun
+    return policy_kind(payload, path).rollout_policy()(path, payload, seed, Path(checkpoint).name)
 
-        config = TeacherConfig.from_dict(payload["config"])
-        run = TeacherRun(str(path), path, config, payload["modules"])
-        return RolloutPolicy(f"teacher {config.algo} ({Path(checkpoint).name})", kind,
-                             without_training_aids(config.env_config(), seed=seed), config.taskset,
-                             lambda env: TeacherPool([run], env).label)
+
+def teacher_rollout_policy(path: Path, payload: dict[str, Any], seed: int, label: str) -> RolloutPolicy:
+    """A teacher's rollout; `label` (the checkpoint as the user named it) goes into its title."""
+    from bidexhd.algorithms.teacher_config import TeacherConfig
+    from bidexhd.algorithms.teacher_pool import TeacherPool, TeacherRun
+
+    config = TeacherConfig.from_dict(payload["config"], str(path))
+    run = TeacherRun(str(path), path, config, payload["modules"])
+    return RolloutPolicy(f"teacher {config.algo} ({label})", "teacher",
+                         without_training_aids(config.env_config(), seed=seed), config.taskset,
+                         lambda env: TeacherPool([run], env).label)
+
+
+def student_rollout_policy(path: Path, payload: dict[str, Any], seed: int, label: str) -> RolloutPolicy:
+    """A student's or BC policy's rollout (both are point-cloud students); `label` as for teachers."""
     from bidexhd.algorithms.evaluate_student import load_students
     from bidexhd.algorithms.student_policy import student_actions
+    from bidexhd.algorithms.teacher_config import TeacherConfig
     from bidexhd.sim.student_observations import StudentObservations
 
+    kind = payload["policy"]
     config, students = load_students(payload)
-    recipe = TeacherConfig.from_dict(payload["teacher_config"])
+    recipe = TeacherConfig.from_dict(payload["teacher_config"], str(path))
 
     def make(env: BimanualEnv) -> Policy:
         observer = StudentObservations(env, config.k_future, config.num_points, config.point_noise, seed)
         return lambda _: student_actions(students, observer.observe())
 
     algo = "dagger" if kind == "student" else "bc"
-    return RolloutPolicy(f"{kind} {algo} ({Path(checkpoint).name})", kind,
-                         without_training_aids(recipe.env_config(), seed=seed),
+    return RolloutPolicy(f"{kind} {algo} ({label})", kind, without_training_aids(recipe.env_config(), seed=seed),
                          str(config.taskset or recipe.taskset), make)

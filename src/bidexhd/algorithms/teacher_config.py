@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import typing
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
@@ -11,7 +12,9 @@ from bidexhd.sim.env_config import EnvConfig, apply_overrides
 from bidexhd.tasks.taskset import DEFAULT_TASKSET
 from bidexhd.utils.config_checks import check_counts, check_number, check_sizes, config_from_mapping
 
-ALGOS = ("ippo", "ppo", "mappo")
+Algo = Literal["ippo", "ppo", "mappo"]
+"""The teacher algorithms (each has a builder in `agents.TEACHER_ALGORITHMS`)."""
+ALGOS = typing.get_args(Algo)
 ABLATIONS = {"none": {}, "no-stage1": {"use_stage1": False}, "no-gc": {"use_grasp_centre": False},
              "no-bonus": {"use_bonus": False}}
 NET_PRESETS = {"paper": (1024, 1024, 512, 512), "cpu": (256, 256, 128), "tiny": (32, 32)}
@@ -19,7 +22,7 @@ NET_PRESETS = {"paper": (1024, 1024, 512, 512), "cpu": (256, 256, 128), "tiny": 
 
 @dataclass(kw_only=True)
 class TeacherConfig:
-    algo: Literal["ippo", "ppo", "mappo"] = "ippo"
+    algo: Algo = "ippo"
     """ippo: one PPO learner per hand with its own critic (paper); ppo: one centralised learner over both
     hands' observations and the summed reward (BiDexHD-PPO baseline); mappo: per-hand actors with critics
     on the shared state (both observations side by side)."""

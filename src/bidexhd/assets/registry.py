@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import os
 import re
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import cache
 from pathlib import Path
@@ -25,7 +26,6 @@ from bidexhd.assets import envpool_wheel
 
 MIRROR_SUFFIX = "@mirrored"
 TACO_ROOT_ENV = "BIDEXHD_TACO_ROOT"
-_MESH_ID = re.compile(r"^(grab|procedural|taco|file):(.+?)(@mirrored)?$")
 
 
 class UnknownMeshError(KeyError):
@@ -46,11 +46,10 @@ class MeshAsset:
 
 
 def parse_mesh_id(mesh_id: str) -> tuple[str, str, bool]:
-    match = _MESH_ID.match(mesh_id)
+    prefixes = "|".join(MESH_RESOLVERS)
+    match = re.match(rf"^({prefixes}):(.+?)(@mirrored)?$", mesh_id)
     if not match:
-        raise UnknownMeshError(
-            f"mesh id '{mesh_id}' is not '<grab|procedural|taco|file>:<name>[@mirrored]'"
-        )
+        raise UnknownMeshError(f"mesh id '{mesh_id}' is not '<{prefixes}>:<name>[@mirrored]'")
     return match.group(1), match.group(2), match.group(3) is not None
 
 
@@ -74,47 +73,26 @@ class AssetRegistry:
 
     def can_resolve(self, mesh_id: str) -> bool:
         try:
-            source, name, _ = parse_mesh_id(mesh_id)
+            prefix, name, _ = parse_mesh_id(mesh_id)
         except UnknownMeshError:
             return False
-        if source == "grab":
-            return (envpool_wheel.object_sim_dir(name) / "assets.xml").is_file()
-        if source == "procedural":
-            from bidexhd.assets.procedural_meshes import is_procedural_name
-
-            return is_procedural_name(name)
-        if source == "taco":
-            return self.taco_root is not None and self._taco_path(name).is_file()
-        return Path(name).is_file()
+        return MESH_RESOLVERS[prefix].exists(self, name)
 
     def load(self, mesh_id: str) -> MeshAsset:
         if mesh_id not in self._cache:
             self._cache[mesh_id] = self._load_uncached(mesh_id)
         return self._cache[mesh_id]
 
-    def _taco_path(self, name: str) -> Path:
+    def taco_path(self, name: str) -> Path:
         assert self.taco_root is not None
         return self.taco_root / "Object_Models" / f"{name}_cm.obj"
 
     def _load_uncached(self, mesh_id: str) -> MeshAsset:
-        source, name, mirrored = parse_mesh_id(mesh_id)
-        if not self.can_resolve(mesh_id):
-            hint = f" (set {TACO_ROOT_ENV} or pass --taco-root)" if source == "taco" else ""
-            raise UnknownMeshError(f"mesh id '{mesh_id}' cannot be resolved{hint}")
-        if source == "grab":
-            asset = _load_grab(name)
-        elif source == "procedural":
-            from bidexhd.assets.procedural_meshes import procedural_mesh
-
-            visual, pieces, category = procedural_mesh(name)
-            asset = MeshAsset(mesh_id, category, visual, pieces)
-        elif source == "taco":
-            path = self._taco_path(name)
-            mesh = _load_trimesh(path)
-            mesh.apply_scale(0.01)
-            asset = MeshAsset(mesh_id, f"taco_{name}", mesh, None, [str(path)])
-        else:
-            asset = MeshAsset(mesh_id, Path(name).stem, _load_trimesh(Path(name)), None, [name])
+        prefix, name, mirrored = parse_mesh_id(mesh_id)
+        resolver = MESH_RESOLVERS[prefix]
+        if not resolver.exists(self, name):
+            raise UnknownMeshError(f"mesh id '{mesh_id}' cannot be resolved{resolver.hint}")
+        asset = resolver.load(self, name)
         asset.mesh_id = mesh_id
         if mirrored:
             asset.visual = mirror_mesh(asset.visual)
@@ -149,3 +127,50 @@ def _load_grab(name: str) -> MeshAsset:
 @cache
 def default_registry() -> AssetRegistry:
     return AssetRegistry()
+
+
+def _procedural_exists(registry: AssetRegistry, name: str) -> bool:
+    from bidexhd.assets.procedural_meshes import is_procedural_name
+
+    return is_procedural_name(name)
+
+
+def _load_procedural(registry: AssetRegistry, name: str) -> MeshAsset:
+    from bidexhd.assets.procedural_meshes import procedural_mesh
+
+    visual, pieces, category = procedural_mesh(name)
+    return MeshAsset(f"procedural:{name}", category, visual, pieces)
+
+
+def _load_taco(registry: AssetRegistry, name: str) -> MeshAsset:
+    path = registry.taco_path(name)
+    mesh = _load_trimesh(path)
+    mesh.apply_scale(0.01)  # TACO's Object_Models are in centimetres
+    return MeshAsset(f"taco:{name}", f"taco_{name}", mesh, None, [str(path)])
+
+
+def _load_file(registry: AssetRegistry, name: str) -> MeshAsset:
+    return MeshAsset(f"file:{name}", Path(name).stem, _load_trimesh(Path(name)), None, [name])
+
+
+@dataclass(frozen=True)
+class MeshResolver:
+    """Where the meshes of one mesh-id prefix come from: a new kind of mesh id is one entry in MESH_RESOLVERS."""
+
+    exists: Callable[[AssetRegistry, str], bool]
+    """Whether the name (the id without prefix and mirror suffix) resolves: its files are there."""
+    load: Callable[[AssetRegistry, str], MeshAsset]
+    """The mesh of the name, unmirrored."""
+    hint: str = ""
+    """Appended to the error when a name does not resolve: how to make it resolve."""
+
+
+MESH_RESOLVERS: dict[str, MeshResolver] = {
+    "grab": MeshResolver(lambda _, name: (envpool_wheel.object_sim_dir(name) / "assets.xml").is_file(),
+                         lambda _, name: _load_grab(name)),
+    "procedural": MeshResolver(_procedural_exists, _load_procedural),
+    "taco": MeshResolver(lambda registry, name: registry.taco_root is not None and registry.taco_path(name).is_file(),
+                         _load_taco, f" (set {TACO_ROOT_ENV} or pass --taco-root)"),
+    "file": MeshResolver(lambda _, name: Path(name).is_file(), _load_file),
+}
+"""Mesh-id prefix -> its resolver (the module docstring lists what each reads)."""

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from bidexhd.assets.registry import AssetRegistry
+from bidexhd.cli.config_flags import add_config_flags, config_from_args, flag_names
 from bidexhd.cli.output import print_json, print_table
 from bidexhd.datasets.sources import SOURCES, SourceOptions, load_source
 from bidexhd.demonstrations.format import Demonstration, load_demonstration, save_demonstration
@@ -13,21 +14,15 @@ from bidexhd.utils.progress import progress
 
 
 def add_source_arguments(parser: argparse.ArgumentParser, default: str = "benchmark") -> None:
+    """--source (one of the registered demonstration sources, or 'grab') and a flag per SourceOptions field."""
+    sources = "; ".join(f"{s.name}: {s.help} ({flag_names(s.options, {})})" for s in SOURCES.values())
     parser.add_argument("--source", choices=(*SOURCES, "grab"), default=default,
-                        help="where demonstrations come from ('grab': the raw single-hand clips)")
-    parser.add_argument("--benchmark", default="grab_default", help="benchmark name or JSON path")
-    parser.add_argument("--folder", help="folder of demonstration .npz files (source 'folder')")
-    parser.add_argument("--taco-root", help="TACO V1 root folder (source 'taco')")
-    parser.add_argument("--mano-dir", help="folder with MANO_RIGHT.pkl/MANO_LEFT.pkl (or $BIDEXHD_MANO_DIR)")
-    parser.add_argument("--actions", nargs="*", default=[], help="TACO actions to read (default: all)")
-    parser.add_argument("--per-triplet", type=int, default=3, help="procedural demonstrations per triplet")
-    parser.add_argument("--seed", type=int, default=0, help="procedural generator seed")
+                        help=f"where demonstrations come from: {sources}; grab: the raw single-hand clips")
+    add_config_flags(parser, SourceOptions)
 
 
 def source_options(args: argparse.Namespace) -> SourceOptions:
-    return SourceOptions(benchmark=args.benchmark, folder=args.folder, taco_root=args.taco_root,
-                         mano_dir=args.mano_dir, actions=args.actions, per_triplet=args.per_triplet,
-                         seed=args.seed)
+    return config_from_args(SourceOptions, args)
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:

@@ -93,7 +93,7 @@ def run_evaluation(args: argparse.Namespace) -> dict:
 
         return evaluate_baseline(args.baseline, args.taskset, group=args.group, episodes=args.episodes,
                                  nthread=args.nthread, seed=args.seed, show_progress=not args.no_progress)
-    from bidexhd.algorithms.evaluate import evaluate_checkpoint
+    from bidexhd.algorithms.policy_kinds import evaluate_checkpoint
 
     return evaluate_checkpoint(args.checkpoint, taskset=args.taskset, episodes=args.episodes, nthread=args.nthread,
                                seed=args.seed, show_progress=not args.no_progress)

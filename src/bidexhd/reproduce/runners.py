@@ -40,7 +40,7 @@ train_bc_stage = _contract_stage("bidexhd.algorithms.bc_config", "BCConfig", "bi
 
 
 def evaluate_stage(stage: Stage, show_progress: bool) -> bool:
-    from bidexhd.algorithms.evaluate import evaluate_checkpoint
+    from bidexhd.algorithms.policy_kinds import evaluate_checkpoint
 
     with run_dir_lock(stage.run_dir):
         result = evaluate_checkpoint(stage.run_dir, episodes=stage.settings["episodes"],
