@@ -46,21 +46,18 @@ def _run_flags(parser: argparse.ArgumentParser) -> None:
 
 
 def register(commands: argparse._SubParsersAction) -> None:
-    student = commands.add_parser(
-        "student", help="distil a category's teachers into a point-cloud student (DAgger)",
-        description="Train one category's student by DAgger: the students act, each env's teacher labels. Writes "
-                    "RUN_DIR/config.json, metrics.csv, tensorboard/ and checkpoints/iter_*.pt; Ctrl-C saves a "
-                    "checkpoint; --resume continues from the latest one.")
-    student.defer(add_student_flags)
-    student.set_defaults(handler=student_command)
-
-    bc = commands.add_parser(
-        "bc", help="behaviour cloning from replayed demonstrations (the paper's BC baseline)",
-        description="Retarget a category's Train demonstrations, replay the joint trajectories in the simulator to "
-                    "collect (observation, action) pairs (RUN_DIR/bc_dataset.npz), and clone them; the run directory "
-                    "has the students' layout and `bidexhd evaluate` accepts it.")
-    bc.defer(add_bc_flags)
-    bc.set_defaults(handler=bc_command)
+    student = ("distil a category's teachers into a point-cloud student (DAgger)",
+               "Train one category's student by DAgger: the students act, each env's teacher labels. Writes "
+               "RUN_DIR/config.json, metrics.csv, tensorboard/ and checkpoints/iter_*.pt; Ctrl-C saves a checkpoint; "
+               "--resume continues from the latest one.", add_student_flags, student_command)
+    bc = ("behaviour cloning from replayed demonstrations (the paper's BC baseline)",
+          "Retarget a category's Train demonstrations, replay the joint trajectories in the simulator to collect "
+          "(observation, action) pairs (RUN_DIR/bc_dataset.npz), and clone them; the run directory has the "
+          "students' layout and `bidexhd evaluate` accepts it.", add_bc_flags, bc_command)
+    for name, (help_text, description, add_flags, handler) in {"student": student, "bc": bc}.items():
+        parser = commands.add_parser(name, help=help_text, description=description)
+        parser.defer(add_flags)
+        parser.set_defaults(handler=handler)
 
 
 def with_k_choices(specs: dict[str, FlagSpec]) -> dict[str, FlagSpec]:
