@@ -15,8 +15,8 @@ from bidexhd.algorithms.policy_kinds import evaluate_checkpoint
 from bidexhd.algorithms.train_bc import DATASET, train_bc
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.env_config import EnvConfig
+from bidexhd.sim.observation_layout import PROPRIO_SIZE
 from bidexhd.sim.retarget import RetargetConfig
-from bidexhd.sim.student_observations import PROPRIO_SIZE
 from bidexhd.tasks.taskset import TaskSet
 from test_train_teacher import tiny_taskset_file
 

@@ -6,7 +6,8 @@ import torch
 
 from bidexhd.algorithms.pointnet import EMBEDDING_SIZE, PointNet
 from bidexhd.algorithms.student_policy import StudentPolicy, build_students, student_actions
-from bidexhd.sim.student_observations import PROPRIO_SIZE, student_observation_size
+from bidexhd.sim.observation_layout import PROPRIO_SIZE
+from bidexhd.sim.student_observations import student_observation_size
 
 
 def test_pointnet_embeds_clouds_into_128_features_whatever_the_point_order():

@@ -7,12 +7,8 @@ import torch
 
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.env_config import EnvConfig
-from bidexhd.sim.student_observations import (
-    PROPRIO_SIZE,
-    StudentObservations,
-    split_student_observation,
-    student_layout,
-)
+from bidexhd.sim.observation_layout import PROPRIO_SIZE, student_layout
+from bidexhd.sim.student_observations import StudentObservations, split_student_observation
 from bidexhd.sim.torch_rotations import quat_rotate
 from bidexhd.tasks.taskset import TaskSet
 from test_train_teacher import tiny_taskset_file

@@ -29,7 +29,8 @@ from bidexhd.algorithms.student_policy import build_students, student_actions
 from bidexhd.algorithms.student_run import group_tasks
 from bidexhd.algorithms.teacher_config import TeacherConfig
 from bidexhd.sim.env import BimanualEnv
-from bidexhd.sim.student_observations import PROPRIO_SIZE, StudentObservations
+from bidexhd.sim.observation_layout import PROPRIO_SIZE
+from bidexhd.sim.student_observations import StudentObservations
 from bidexhd.tasks.fingerprint import taskset_fingerprint
 from bidexhd.tasks.taskset import SPLITS, Task, TaskSet
 

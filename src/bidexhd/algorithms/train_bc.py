@@ -36,7 +36,8 @@ from bidexhd.algorithms.student_run import (
 )
 from bidexhd.algorithms.train_teacher import TrainResult, _seed_everything
 from bidexhd.sim.env import BimanualEnv
-from bidexhd.sim.student_observations import PROPRIO_SIZE, StudentObservations
+from bidexhd.sim.observation_layout import PROPRIO_SIZE
+from bidexhd.sim.student_observations import StudentObservations
 from bidexhd.tasks.taskset import TaskSet
 
 DATASET = "bc_dataset.npz"

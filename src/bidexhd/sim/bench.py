@@ -39,7 +39,8 @@ def bench_env(taskset: TaskSet, num_envs: int, nthread: int, steps: int = 50, re
     env = BimanualEnv(taskset, num_envs, backend=backend, nthread=nthread, config=config, tasks=taskset.select(),
                       device=device)
     generator = torch.Generator().manual_seed(seed)
-    actions = [{s: torch.rand(num_envs, 22, generator=generator) * 2 - 1 for s in env.agents} for _ in range(steps)]
+    actions = [{s: torch.rand(num_envs, env.action_size, generator=generator) * 2 - 1 for s in env.agents}
+               for _ in range(steps)]
     controls = _applied_controls(env, actions, seed)  # the raw run replays them: the same physics work
     env_rates, raw_rates = [], []
     for _ in range(repeats):

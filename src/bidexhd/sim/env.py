@@ -24,7 +24,8 @@ from bidexhd.sim.fused_post_step import FusedPostStep
 from bidexhd.sim.fused_step import ACTION_MODES, joint_controls
 from bidexhd.sim.leap_constants import HAND_DOF, WRIST_DOF
 from bidexhd.sim.metrics import EpisodeMetrics
-from bidexhd.sim.observations import SENSOR_BLOCKS, observation_layout, side_observation
+from bidexhd.sim.observation_layout import FINGERTIP_SENSORS, JOINTS, NUM_TIPS, SENSOR_BLOCKS, policy_layout
+from bidexhd.sim.observations import side_observation
 from bidexhd.sim.physics import BatchedPhysics
 from bidexhd.sim.reference_hands import reference_hands
 from bidexhd.sim.reference_tensors import build_reference_tensors, needed_steps, reference_joints, residual_scales
@@ -36,7 +37,7 @@ from bidexhd.sim.torch_rotations import quat_rotate
 from bidexhd.tasks.taskset import Task, TaskSet
 from bidexhd.utils.config_checks import require_count
 
-ACTION_SIZE = 22
+ACTION_SIZE = JOINTS
 
 
 class BimanualEnv:
@@ -99,7 +100,7 @@ class BimanualEnv:
         self._assist_scales = (1.0, 1.0)
         self._rng = np.random.default_rng(self.config.seed)
         self._onehot = torch.nn.functional.one_hot(self.task_data.identifier, self.config.max_objects).float()
-        self.layout = observation_layout(self.config.max_objects, self.config.include_targets, residual)
+        self.layout = policy_layout(self.config.max_objects, self.config.include_targets, residual)
         self.observation_size = sum(size for _, size in self.layout)
         self.action_size = ACTION_SIZE
         self._quantities: dict[str, Tensor] | None = None
@@ -299,7 +300,7 @@ class BimanualEnv:
         for name, size in SENSOR_BLOCKS:
             out[name] = values[:, start : start + size]
             start += size
-        out["fingertips"] = values[:, 7:19].reshape(-1, 4, 3)
+        out["fingertips"] = values[:, FINGERTIP_SENSORS].reshape(-1, NUM_TIPS, 3)
         grasp_local = (self.task_data.grasp_centre_local if self.config.reward.use_grasp_centre
                        else self.task_data.geometric_centre_local)
         out["centre"] = out["obj_pos"] + quat_rotate(out["obj_quat"], grasp_local)

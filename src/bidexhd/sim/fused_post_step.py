@@ -13,7 +13,7 @@ import torch
 from torch import Tensor
 
 from bidexhd.sim import fused_step as kernel
-from bidexhd.sim.observations import SENSOR_BLOCKS
+from bidexhd.sim.observation_layout import FINGERTIP_SENSORS, NUM_TIPS, SENSOR_BLOCKS
 
 
 class FusedPostStep:
@@ -85,8 +85,8 @@ class FusedPostStep:
         for name, size in SENSOR_BLOCKS:
             out[name] = q[:, start : start + size]
             start += size
-        tips = kernel.SENSOR_START + kernel.TIPS
-        out["fingertips"] = q[:, tips : tips + 12].reshape(-1, 4, 3)
+        tips = kernel.SENSOR_START + FINGERTIP_SENSORS.start
+        out["fingertips"] = q[:, tips : tips + 3 * NUM_TIPS].reshape(-1, NUM_TIPS, 3)
         out["centre"] = q[:, kernel.CENTRE_START : kernel.CENTRE_START + 3]
         return out
 

@@ -21,16 +21,32 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from bidexhd.sim.observations import SENSOR_BLOCKS, TARGET_SIZE
+from bidexhd.sim.observation_layout import (
+    FIXED_BLOCKS,
+    JOINTS,
+    NUM_TIPS,
+    REFERENCE_SIZE,
+    SENSOR_BLOCKS,
+    SENSOR_OFFSETS,
+    TARGET_OFFSETS,
+    TARGET_SIZE,
+    size,
+)
 
-JOINTS = 22
-SENSORS = sum(size for _, size in SENSOR_BLOCKS)
-_OFFSETS = {name: sum(size for _, size in SENSOR_BLOCKS[:i]) for i, (name, _) in enumerate(SENSOR_BLOCKS)}
+# Every offset below comes from observation_layout. numba compiles them in as constants and its cache keys on this
+# file only: after changing the layout, clear src/bidexhd/sim/__pycache__/fused_step*.nb* (or touch this file).
+SENSORS = size(SENSOR_BLOCKS)
 # offsets inside a side's sensor block (the tips follow each other)
-PALM, TIPS, OBJ_POS, OBJ_QUAT = _OFFSETS["palm_pos"], _OFFSETS["tip0_pos"], _OFFSETS["obj_pos"], _OFFSETS["obj_quat"]
+PALM, TIPS = SENSOR_OFFSETS["palm_pos"], SENSOR_OFFSETS["tip0_pos"]
+OBJ_POS, OBJ_QUAT = SENSOR_OFFSETS["obj_pos"], SENSOR_OFFSETS["obj_quat"]
 # columns of a quantities row: scaled joints | joint velocities | the sensor blocks | the (grasp) centre
 QUANTITY_SIZE = 2 * JOINTS + SENSORS + 3
 SENSOR_START, CENTRE_START = 2 * JOINTS, 2 * JOINTS + SENSORS
+# `_observe_row` copies a quantities row's joints and sensors as the observation's fixed blocks in one run
+assert size(FIXED_BLOCKS) == CENTRE_START, "observation_layout.FIXED_BLOCKS no longer mirrors the sensor order"
+# offsets inside the targets block
+T_PALM, T_TIPS = TARGET_OFFSETS["centre_minus_palm"], TARGET_OFFSETS["centre_minus_tips"]
+T_REFERENCE, T_STAGE2 = TARGET_OFFSETS["reference_minus_object"], TARGET_OFFSETS["stage2"]
 TERMS = ("r_appro", "r_lift", "r_bonus", "r_align", "r_track", "r_total")
 
 
@@ -202,7 +218,7 @@ def _reward_row(p, q, row, task, d_ref, stage2, index, terms):
     cx, cy, cz = q[row, CENTRE_START], q[row, CENTRE_START + 1], q[row, CENTRE_START + 2]
     d_wrist = _distance(q[row, s + PALM], q[row, s + PALM + 1], q[row, s + PALM + 2], cx, cy, cz)
     d_tips = 0.0
-    for t in range(4):
+    for t in range(NUM_TIPS):
         b = s + TIPS + 3 * t
         d_tips += _distance(q[row, b], q[row, b + 1], q[row, b + 2], cx, cy, cz)
     near_wrist, near_tips = d_wrist <= p.lambda_w, d_tips <= p.lambda_ft
@@ -256,7 +272,7 @@ def _write_reference(ref, st, env, n, lay, obs):
     reference joints at the end of their observations."""
     now, ahead = _reference_row(ref, st, env, n, 0), _reference_row(ref, st, env, n, 1)
     source = ref.track if st.stage2[env] else ref.stage1
-    start = obs.shape[1] - 2 * JOINTS
+    start = obs.shape[1] - REFERENCE_SIZE
     for side in range(2):
         row = side * n + env
         for j in range(JOINTS):
@@ -274,7 +290,7 @@ def _observe_row(p, q, row, task, stage2, index, prev_action, obs):
         obs[row, k] = q[row, k]
     start = CENTRE_START
     max_objects = (obs.shape[1] - CENTRE_START - JOINTS - (TARGET_SIZE if p.include_targets else 0)
-                   - (2 * JOINTS if p.residual else 0))
+                   - (REFERENCE_SIZE if p.residual else 0))
     for k in range(max_objects):
         obs[row, start + k] = 0.0
     obs[row, start + task.identifier[row]] = 1.0
@@ -286,12 +302,12 @@ def _observe_row(p, q, row, task, stage2, index, prev_action, obs):
         return
     for k in range(3):
         centre = q[row, CENTRE_START + k]
-        obs[row, start + k] = centre - q[row, SENSOR_START + PALM + k]
-        for t in range(4):
-            obs[row, start + 3 + 3 * t + k] = centre - q[row, SENSOR_START + TIPS + 3 * t + k]
+        obs[row, start + T_PALM + k] = centre - q[row, SENSOR_START + PALM + k]
+        for t in range(NUM_TIPS):
+            obs[row, start + T_TIPS + 3 * t + k] = centre - q[row, SENSOR_START + TIPS + 3 * t + k]
         reference = task.track_pos[row, index, k] if stage2 else task.reference_pos[row, k]
-        obs[row, start + 15 + k] = reference - q[row, SENSOR_START + OBJ_POS + k]
-    obs[row, start + 18] = 1.0 if stage2 else 0.0
+        obs[row, start + T_REFERENCE + k] = reference - q[row, SENSOR_START + OBJ_POS + k]
+    obs[row, start + T_STAGE2] = 1.0 if stage2 else 0.0
 
 
 @numba.njit(cache=True)

@@ -1,6 +1,6 @@
 """Per-side observations: the paper's o_t plus the previous action (and, by default, task targets).
 
-Layout, in order (`observation_layout` returns the exact list for a config):
+Layout, in order (`observation_layout.policy_layout` defines it; sizes with the LEAP hands):
 
 | block | size | content |
 |---|---|---|
@@ -25,21 +25,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-# Sensor blocks read per side, in this order (see bidexhd.sim.scene_parts.add_sensors).
-SENSOR_BLOCKS = (("palm_pos", 3), ("palm_quat", 4), ("tip0_pos", 3), ("tip1_pos", 3), ("tip2_pos", 3),
-                 ("tip3_pos", 3), ("obj_pos", 3), ("obj_quat", 4), ("obj_linvel", 3), ("obj_angvel", 3))
-FIXED_BLOCKS = (("joint_pos", 22), ("joint_vel", 22), ("palm_pos", 3), ("palm_quat", 4), ("fingertips", 12),
-                ("obj_pos", 3), ("obj_quat", 4), ("obj_linvel", 3), ("obj_angvel", 3))
-TARGET_SIZE = 19
-
-
-def observation_layout(max_objects: int, include_targets: bool, residual: bool = False) -> list[tuple[str, int]]:
-    layout = [*FIXED_BLOCKS, ("obj_id", max_objects), ("prev_action", 22)]
-    if include_targets:
-        layout.append(("targets", TARGET_SIZE))
-    if residual:
-        layout.append(("reference", 44))
-    return layout
+from bidexhd.sim.observation_layout import NUM_TIPS
 
 
 def side_observation(q: dict[str, Tensor], obj_id_onehot: Tensor, prev_action: Tensor,
@@ -51,10 +37,10 @@ def side_observation(q: dict[str, Tensor], obj_id_onehot: Tensor, prev_action: T
     `q` holds joint_pos_scaled, joint_vel, the sensor blocks and `fingertips` (rows, 4, 3).
     """
     n = q["palm_pos"].shape[0]
-    blocks = [q["joint_pos_scaled"], q["joint_vel"], q["palm_pos"], q["palm_quat"], q["fingertips"].reshape(n, 12),
+    blocks = [q["joint_pos_scaled"], q["joint_vel"], q["palm_pos"], q["palm_quat"], q["fingertips"].reshape(n, -1),
               q["obj_pos"], q["obj_quat"], q["obj_linvel"], q["obj_angvel"], obj_id_onehot, prev_action]
     if grasp_centre is not None:
-        blocks += [grasp_centre - q["palm_pos"], (grasp_centre[:, None] - q["fingertips"]).reshape(n, 12),
+        blocks += [grasp_centre - q["palm_pos"], (grasp_centre[:, None] - q["fingertips"]).reshape(n, 3 * NUM_TIPS),
                    reference - q["obj_pos"], stage2.to(q["palm_pos"].dtype)[:, None]]
     if reference_joints is not None:
         blocks.append(reference_joints)

@@ -22,23 +22,15 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
+from bidexhd.sim.observation_layout import student_layout
 from bidexhd.sim.task_tensors import SIDE_OBJECT, SIDES
 from bidexhd.sim.torch_rotations import quat_rotate
 
-PROPRIO_BLOCKS = (("joint_pos", 22), ("joint_vel", 22), ("palm_pos", 3), ("palm_quat", 4), ("fingertips", 12),
-                  ("prev_action", 22))
-PROPRIO_SIZE = sum(size for _, size in PROPRIO_BLOCKS)
 K_CHOICES = (0, 1, 2, 5)
 
 
-def student_layout(k_future: int, num_points: int) -> list[tuple[str, int]]:
-    """[(block, size)] of one student observation row, in order."""
-    future = [("future", 3 * k_future)] if k_future else []
-    return [*PROPRIO_BLOCKS, *future, ("points", 3 * num_points)]
-
-
 def student_observation_size(k_future: int, num_points: int) -> int:
-    return PROPRIO_SIZE + 3 * k_future + 3 * num_points
+    return sum(size for _, size in student_layout(k_future, num_points))
 
 
 def split_student_observation(obs: Tensor, num_points: int) -> tuple[Tensor, Tensor]:

@@ -1,0 +1,51 @@
+"""One observation layout: the env's rows, the fused kernel's offsets and the student's rows all follow it."""
+
+from __future__ import annotations
+
+from bidexhd.sim import fused_step
+from bidexhd.sim import leap_constants as leap
+from bidexhd.sim.observation_layout import (
+    FIXED_BLOCKS,
+    JOINTS,
+    PROPRIO_SIZE,
+    TARGET_SIZE,
+    critic_layout,
+    offsets,
+    policy_layout,
+    size,
+    student_layout,
+)
+
+
+def test_sizes_come_from_the_hand():
+    assert JOINTS == len(leap.WRIST_JOINTS) + len(leap.HAND_JOINTS) == 22
+    layout = dict(policy_layout(64, include_targets=True, residual=True))
+    assert layout["fingertips"] == 3 * len(leap.TIP_BODIES) and layout["prev_action"] == JOINTS
+    assert layout["targets"] == TARGET_SIZE == 3 + 3 * len(leap.TIP_BODIES) + 3 + 1
+    assert layout["reference"] == 2 * JOINTS
+
+
+def test_the_paper_observation_and_the_optional_blocks():
+    paper = policy_layout(64, include_targets=False)
+    assert size(paper) == 181 - TARGET_SIZE  # docs/simulation.md: 181 numbers with the defaults (targets on)
+    assert size(policy_layout(64, include_targets=True)) == 181
+    assert [name for name, _ in paper][-2:] == ["obj_id", "prev_action"]
+
+
+def test_the_critic_sees_both_sides_policy_rows_left_first():
+    side = policy_layout(10, include_targets=True)
+    critic = critic_layout(10, include_targets=True)
+    assert size(critic) == 2 * size(side)
+    assert critic[0][0] == "left.joint_pos" and critic[len(side)][0] == "right.joint_pos"
+
+
+def test_the_student_row_starts_with_the_teachers_proprioception():
+    student = student_layout(5, 64)
+    assert student[: len(FIXED_BLOCKS) - 4] == list(FIXED_BLOCKS[:-4])  # everything but the object state
+    assert PROPRIO_SIZE == 85 and offsets(student)["future"] == PROPRIO_SIZE
+    assert size(student) == PROPRIO_SIZE + 3 * 5 + 3 * 64
+
+
+def test_the_fused_kernel_reads_its_offsets_from_the_layout():
+    assert fused_step.JOINTS == JOINTS and size(FIXED_BLOCKS) == fused_step.CENTRE_START
+    assert (fused_step.T_PALM, fused_step.T_TIPS, fused_step.T_REFERENCE, fused_step.T_STAGE2) == (0, 3, 15, 18)
