@@ -49,3 +49,21 @@ def test_the_student_row_starts_with_the_teachers_proprioception():
 def test_the_fused_kernel_reads_its_offsets_from_the_layout():
     assert fused_step.JOINTS == JOINTS and size(FIXED_BLOCKS) == fused_step.CENTRE_START
     assert (fused_step.T_PALM, fused_step.T_TIPS, fused_step.T_REFERENCE, fused_step.T_STAGE2) == (0, 3, 15, 18)
+
+
+def test_the_env_and_the_skrl_views_size_their_rows_from_the_layout():
+    from bidexhd.algorithms.env_adapters import CentralisedEnv, MultiAgentEnv
+    from bidexhd.sim.env import BimanualEnv
+    from bidexhd.tasks.taskset import TaskSet
+    from factories import knife_taskset_file
+
+    env = BimanualEnv(TaskSet.load(knife_taskset_file(2)), 2, nthread=1)
+    try:
+        assert env.layout == policy_layout(env.config.max_objects, env.config.include_targets)
+        assert env.critic_size == 2 * env.observation_size == size(critic_layout(env.config.max_objects, True))
+        assert MultiAgentEnv(env, shared_state=True).state_spaces["left"].shape == (env.critic_size,)
+        assert CentralisedEnv(env).observation_space.shape == (env.critic_size,)
+        obs, _ = env.reset(seed=0)
+        assert obs["left"].shape == (2, env.observation_size)
+    finally:
+        env.close()

@@ -31,7 +31,7 @@ class MultiAgentEnv:
         self.num_envs, self.possible_agents = env.num_envs, list(env.possible_agents)
         self.observation_spaces = {a: _box(env.observation_size) for a in self.possible_agents}
         self.action_spaces = {a: _box(env.action_size, 1.0) for a in self.possible_agents}
-        state = _box(2 * env.observation_size) if shared_state else None
+        state = _box(env.critic_size) if shared_state else None
         self.state_spaces = {a: state for a in self.possible_agents}
 
     def reset(self, seed: int | None = None) -> tuple[dict[str, Tensor], dict]:
@@ -59,7 +59,7 @@ class CentralisedEnv:
 
     def __init__(self, env: BimanualEnv):
         self.env, self.num_envs = env, env.num_envs
-        self.observation_space = _box(2 * env.observation_size)
+        self.observation_space = _box(env.critic_size)
         self.action_space = _box(2 * env.action_size, 1.0)
         self.state_space = None
 

@@ -24,7 +24,15 @@ from bidexhd.sim.fused_post_step import FusedPostStep
 from bidexhd.sim.fused_step import ACTION_MODES, joint_controls
 from bidexhd.sim.leap_constants import HAND_DOF, WRIST_DOF
 from bidexhd.sim.metrics import EpisodeMetrics
-from bidexhd.sim.observation_layout import FINGERTIP_SENSORS, JOINTS, NUM_TIPS, SENSOR_BLOCKS, policy_layout
+from bidexhd.sim.observation_layout import (
+    FINGERTIP_SENSORS,
+    JOINTS,
+    NUM_TIPS,
+    SENSOR_BLOCKS,
+    critic_layout,
+    policy_layout,
+)
+from bidexhd.sim.observation_layout import size as layout_size
 from bidexhd.sim.observations import side_observation
 from bidexhd.sim.physics import BatchedPhysics
 from bidexhd.sim.reference_hands import reference_hands
@@ -101,7 +109,9 @@ class BimanualEnv:
         self._rng = np.random.default_rng(self.config.seed)
         self._onehot = torch.nn.functional.one_hot(self.task_data.identifier, self.config.max_objects).float()
         self.layout = policy_layout(self.config.max_objects, self.config.include_targets, residual)
-        self.observation_size = sum(size for _, size in self.layout)
+        self.observation_size = layout_size(self.layout)
+        self.critic_size = layout_size(critic_layout(self.config.max_objects, self.config.include_targets, residual))
+        """Both sides' observations side by side: MAPPO's critic state and centralised PPO's observation."""
         self.action_size = ACTION_SIZE
         self._quantities: dict[str, Tensor] | None = None
         # CPU: the post-physics work in one compiled pass (fused_step); the torch code below is its definition
