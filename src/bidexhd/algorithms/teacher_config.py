@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import typing
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
 from bidexhd.sim.env_config import EnvConfig, apply_overrides
-from bidexhd.utils.config_checks import check_counts, check_number, check_sizes
+from bidexhd.tasks.taskset import DEFAULT_TASKSET
+from bidexhd.utils.config_checks import check_counts, check_number, check_sizes, config_from_mapping
 
-ALGOS = ("ippo", "ppo", "mappo")
+Algo = Literal["ippo", "ppo", "mappo"]
+"""The teacher algorithms (each has a builder in `agents.TEACHER_ALGORITHMS`)."""
+ALGOS = typing.get_args(Algo)
 ABLATIONS = {"none": {}, "no-stage1": {"use_stage1": False}, "no-gc": {"use_grasp_centre": False},
              "no-bonus": {"use_bonus": False}}
 NET_PRESETS = {"paper": (1024, 1024, 512, 512), "cpu": (256, 256, 128), "tiny": (32, 32)}
@@ -18,11 +22,11 @@ NET_PRESETS = {"paper": (1024, 1024, 512, 512), "cpu": (256, 256, 128), "tiny": 
 
 @dataclass(kw_only=True)
 class TeacherConfig:
-    algo: Literal["ippo", "ppo", "mappo"] = "ippo"
+    algo: Algo = "ippo"
     """ippo: one PPO learner per hand with its own critic (paper); ppo: one centralised learner over both
     hands' observations and the summed reward (BiDexHD-PPO baseline); mappo: per-hand actors with critics
     on the shared state (both observations side by side)."""
-    taskset: str = "tasks/grab_default.npz"
+    taskset: str = DEFAULT_TASKSET
     """Task-set file (`bidexhd tasks build`)."""
     group: tuple[str, str, str] = ("pour", "vessel", "vessel")
     """Sub-task group (verb, tool, object); the teacher trains on the group's Train tasks, env i → task i mod M."""
@@ -33,8 +37,8 @@ class TeacherConfig:
     iterations: int = 1000
     """PPO iterations; each collects `rollouts` steps of every env and then updates."""
     hidden_sizes: tuple[int, ...] = NET_PRESETS["paper"]
-    """Actor and critic MLP widths (paper: 1024, 1024, 512, 512). `--net cpu` gives (256, 256, 128): on 2 CPU
-    cores the paper net's update costs several times the env stepping of 64 envs."""
+    """Actor and critic MLP widths: a preset (paper: 1024, 1024, 512, 512; cpu: 256, 256, 128; tiny: 32, 32) or
+    widths like 256,128. On 2 CPU cores the paper net's update costs several times the env stepping of 64 envs."""
     activation: Literal["elu", "relu", "tanh"] = "elu"
     """Hidden-layer activation (paper: ELU)."""
     init_std: float = 0.64
@@ -136,20 +140,8 @@ class TeacherConfig:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> TeacherConfig:
-        names = {f.name for f in dataclasses.fields(cls)}
-        return cls(**{k: v for k, v in data.items() if k in names})
+    def from_dict(cls, data: dict[str, Any], where: str | None = None) -> TeacherConfig:
+        return config_from_mapping(cls, data, where)
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2)
-
-
-def parse_override(text: str) -> tuple[str, Any]:
-    """'reward.gate=or' -> ('reward.gate', 'or'); values are JSON where they parse ('true', '200', '0.1')."""
-    key, sep, raw = text.partition("=")
-    if not sep or not key:
-        raise ValueError(f"env override '{text}' is not KEY=VALUE")
-    try:
-        return key.strip(), json.loads(raw)
-    except json.JSONDecodeError:
-        return key.strip(), raw
