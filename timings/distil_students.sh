@@ -1,8 +1,8 @@
 #!/bin/bash
-# Student measurements (TIMINGS.md, "Students"): distil one category's teacher(s) into K = 5 and K = 0 students,
+# Student benchmark (BENCHMARKS.md, "Students"): distil one category's teacher(s) into K = 5 and K = 0 students,
 # train the BC baseline, evaluate all of them next to the teacher. Each training run gets a fixed wall time and is
 # stopped by SIGTERM (which saves a final checkpoint). Usage:
-#   timings/distil_students.sh TASKSET CATEGORY OUT_DIR TEACHER_RUN [TEACHER_RUN ...]
+#   benchmarks/distil_students.sh TASKSET CATEGORY OUT_DIR TEACHER_RUN [TEACHER_RUN ...]
 # Env: MINUTES (wall time per training run, default 11), POINTS (cloud size, default 128), ENVS (default 32).
 set -euo pipefail
 taskset=$1 category=$2 out=$3

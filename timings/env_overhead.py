@@ -2,7 +2,7 @@
 env's own stages are timed per call, with the torch post-step and with the fused (numba) one. Optionally
 compares the eager reward with `torch.compile`.
 
-Usage: .venv/bin/python timings/env_overhead.py --taskset /tmp/tasks.npz [--num-envs 16 64] [--compile-reward]
+Usage: .venv/bin/python benchmarks/env_overhead.py --taskset /tmp/tasks.npz [--num-envs 16 64] [--compile-reward]
 Medians over `--repeats` × 50 steps, one torch thread, random actions.
 """
 

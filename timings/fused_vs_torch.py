@@ -1,6 +1,6 @@
 """`bidexhd bench env` for the fused CPU post-step and the torch code, one after the other per batch size.
 
-Usage: .venv/bin/python timings/fused_vs_torch.py --taskset /tmp/tasks.npz [--num-envs 16 64 256] [--repeats 7]
+Usage: .venv/bin/python benchmarks/fused_vs_torch.py --taskset /tmp/tasks.npz [--num-envs 16 64 256] [--repeats 7]
 """
 
 from __future__ import annotations

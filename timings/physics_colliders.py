@@ -1,6 +1,6 @@
 """Raw physics throughput of the bimanual scene with primitive vs mesh hand colliders (`mujoco.rollout`).
 
-Usage: .venv/bin/python timings/physics_colliders.py [--taskset tasks/grab_default.npz] [--task 0]
+Usage: .venv/bin/python benchmarks/physics_colliders.py [--taskset tasks/grab_default.npz] [--task 0]
            [--worlds 32] [--steps 200] [--threads 2] [--repeats 3] [--embodiment floating] [--json]
 
 Two conditions per collider set, same worlds, threads and controls:
@@ -31,7 +31,7 @@ STATE = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
 
 def start_state(scene, condition: str, tops: dict[str, float]) -> tuple[np.ndarray, np.ndarray]:
-    """(state, wrist/arm control) the measurement starts from; `tops`: each side's object top above its origin."""
+    """(state, wrist/arm control) the benchmark starts from; `tops`: each side's object top above its origin."""
     model, data = scene.model, mujoco.MjData(scene.model)
     base = np.zeros(model.nu)
     if condition == "objects":

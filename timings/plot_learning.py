@@ -1,6 +1,6 @@
 """Learning curves (r1, r2 at ε = 0.1 and mean reward) of training runs, against env steps and wall-clock.
 
-Usage: .venv/bin/python timings/plot_learning.py RUN_DIR [RUN_DIR ...] --out curve.png
+Usage: .venv/bin/python benchmarks/plot_learning.py RUN_DIR [RUN_DIR ...] --out curve.png
 Each RUN_DIR holds the `metrics.csv` that `bidexhd train teacher` writes. `bidexhd report` draws the same
 figure (bidexhd.report.curves) inside its report.
 """

@@ -1,6 +1,6 @@
 """How often the physical replay of the reference hands (zero residual) lifts and carries the objects.
 
-Usage: .venv/bin/python timings/replay_lift.py [--taskset T] [--reference '{"grip_squeeze": 0.35}']
+Usage: .venv/bin/python benchmarks/replay_lift.py [--taskset T] [--reference '{"grip_squeeze": 0.35}']
        [--gravity 1.0] [--friction 1.0] [--per-task]
 Every valid Train task runs once (no reset noise) in residual mode with zero actions through its stage-1 reference.
 Printed per hand: the share of tasks whose object rose more than 3 cm at some step, and the share within 0.1 m of

@@ -1,8 +1,8 @@
 #!/bin/bash
-# Demonstration-guided teachers measurements (TIMINGS.md, "Residual teachers"): for each group, train an IPPO teacher
+# Demonstration-guided teachers benchmark (BENCHMARKS.md, "Residual teachers"): for each group, train an IPPO teacher
 # for a fixed CPU budget on one core and evaluate it deterministically (16 episodes per task, every split, ε 0.05 /
 # 0.075 / 0.1). Groups run one after the other; start two of these (different groups) to fill two cores. Usage:
-#   timings/residual_teachers.sh TASKSET OUT_DIR RESULTS_DIR MODE GROUP [GROUP ...]
+#   benchmarks/residual_teachers.sh TASKSET OUT_DIR RESULTS_DIR MODE GROUP [GROUP ...]
 # MODE: residual (--env action_mode=residual) or paper (the paper's absolute actions). Env: MINUTES (CPU budget per
 # run, default 30), EXTRA (more train-teacher flags, e.g. "--env reference_start_share=0.5"), TAG (run-name suffix).
 set -euo pipefail

@@ -12,7 +12,7 @@ for a core). A second table splits the student loop's CPU time per iteration int
 labels, the students' acting forward pass, env.step, the regression `imitate`, and the rest), timed by wrapping
 those functions during the same runs.
 
-Usage: .venv/bin/python timings/student_loop.py --teachers RUN_DIR [--points 128 512] [--repeats 3]
+Usage: .venv/bin/python benchmarks/student_loop.py --teachers RUN_DIR [--points 128 512] [--repeats 3]
        [--set learning_epochs=1 ...]   (StudentConfig overrides)
 """
 

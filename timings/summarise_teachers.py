@@ -1,6 +1,6 @@
-"""Per-group Markdown table of teacher and baseline evaluations (TIMINGS.md, "Demonstration-guided teachers").
+"""Per-group Markdown table of teacher and baseline evaluations (BENCHMARKS.md, "Demonstration-guided teachers").
 
-Usage: .venv/bin/python timings/summarise_teachers.py EVAL_JSON [EVAL_JSON ...]
+Usage: .venv/bin/python benchmarks/summarise_teachers.py EVAL_JSON [EVAL_JSON ...]
 Each JSON is an `bidexhd evaluate` output (a teacher's, or a baseline's covering several groups). A cell is the
 unweighted mean over the group's tasks of one split, r1 / r2, at ε 0.1 and 0.05, with the episode count.
 """

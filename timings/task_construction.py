@@ -1,6 +1,6 @@
 """Task construction time per demonstration, cold and warm cache.
 
-Usage: .venv/bin/python timings/task_construction.py [--repeats 5] [--json]
+Usage: .venv/bin/python benchmarks/task_construction.py [--repeats 5] [--json]
 
 "cold" builds the default benchmark's demonstrations and object assets in an empty cache folder
 (FK of the GRAB clips, pairing, CoACD where needed); "warm" repeats task construction with every

@@ -2,7 +2,7 @@
 to its reference, every 20 steps of a deterministic rollout of chosen tasks (the gate of r_lift is palm ≤ λ_w =
 0.12 m and fingertip sum ≤ λ_ft = 0.48 m).
 
-Usage: .venv/bin/python timings/teacher_distances.py RUN_DIR --taskset /tmp/tasks.npz --task ID [--task ID ...]
+Usage: .venv/bin/python benchmarks/teacher_distances.py RUN_DIR --taskset /tmp/tasks.npz --task ID [--task ID ...]
 """
 
 from __future__ import annotations

@@ -9,7 +9,7 @@ On a CPU the per-point layers and the pooling run as one autograd function (`Poi
 the same function in fewer passes over the (batch, points, channels) tensors. The first convolution is computed as
 W_b·p + (W_a − W_b)·mean (no 6-channel input is built), the second as two matrix products over all points, the
 ReLU after the max (max commutes with ReLU), and the max half's gradient only at the arg-max points instead of
-through a dense (batch, points, 128) product. About 1.8× faster forward and backward on one core (TIMINGS.md,
+through a dense (batch, points, 128) product. About 1.8× faster forward and backward on one core (BENCHMARKS.md,
 "Student loop throughput"). The parameters stay the two `Conv1d`s, so checkpoints keep their layout. On other
 devices (CUDA) the layers run as written (`PointNet.pooled_features`, which the tests hold PointFeatures to).
 """

@@ -3,7 +3,7 @@
 `paper` is the paper's protocol (appendix B.5: 15000 teacher envs, 5000 student envs, 512 points per
 cloud, the paper networks, on CUDA with the MuJoCo Warp physics backend; the paper gives wall-clock, not
 iterations: ~2 days per teacher, ~1 day per student on one A100, and the public code's teacher checkpoints
-sit at 3.5k–24k iterations). `cpu` (the defaults below) scales it to one 2-core machine from TIMINGS.md:
+sit at 3.5k–24k iterations). `cpu` (the defaults below) scales it to one 2-core machine from BENCHMARKS.md:
 the `cpu` teacher net at 64 envs runs ~500–1200 env steps/s overall, i.e. 0.5–1.2 s per iteration of
 64 × 8 steps, so 1500 iterations take 13–30 min and the 35 teacher runs (7 groups × 5 rows) 7–17 h. A
 student iteration of 32 envs × 512 points took 33 s there, of 16 envs × 128 points ~1.5 s, so students

@@ -23,7 +23,7 @@ class QuickstartBudget:
     meets no stage 1), tracked segments of 19–68 frames, Train and Test New tasks."""
     action_mode: str = "absolute"
     """The teacher's EnvConfig.action_mode: the paper's absolute actions, which measured better than the residual
-    mode at 30 CPU-minutes on this group (TIMINGS.md, "Demonstration-guided teachers")."""
+    mode at 30 CPU-minutes on this group (BENCHMARKS.md, "Demonstration-guided teachers")."""
     pairs: int | None = None
     """Build only the group, from its first `pairs` benchmark pairs (None: the whole benchmark, every group)."""
     teacher_iterations: int
@@ -40,7 +40,7 @@ class QuickstartBudget:
 
 
 BUDGETS = {
-    # sized on the 2-core development machine (TIMINGS.md, "Quickstart"): about 20 minutes in all with the
+    # sized on the 2-core development machine (BENCHMARKS.md, "Quickstart"): about 20 minutes in all with the
     # machine shared. A student iteration of 32 envs × 512 points took 33 s there, 16 envs × 128 points 1.7 s
     "small": QuickstartBudget(name="small", teacher_iterations=600, teacher_envs=64, teacher_net=(256, 256, 128),
                               student_iterations=100, student_envs=16, student_net=(256, 256), student_points=128,

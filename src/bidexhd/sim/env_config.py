@@ -51,7 +51,7 @@ class EnvConfig:
     wrist_smoothing: float = 0.1
     """The same moving average for the 6 wrist (or arm) targets. The public code does not smooth its arm, whose
     inertia filters the targets; our floating wrist follows a target within ~0.1 s, so unsmoothed exploration
-    noise shakes the hand and flings the objects (TIMINGS.md: Train r1 0 vs 0.045 after ~57 k env steps)."""
+    noise shakes the hand and flings the objects (BENCHMARKS.md: Train r1 0 vs 0.045 after ~57 k env steps)."""
     episode_length: int = 300
     """Control steps per episode (6 s at 50 Hz): time to grasp and lift plus the ~2 s GRAB segments. An env's limit
     is raised where its task needs more, so that no tracked segment is cut by the time-out (the paper's 1000 steps

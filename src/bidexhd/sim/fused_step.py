@@ -2,7 +2,7 @@
 
 `BimanualEnv` on the CPU backend spends, besides the physics, a few hundred eager torch operations per control
 step on the state read, the two-stage reward, the stage machine, r1/r2 and the observations: ~0.7 ms whatever the
-batch size, against ~2.6 ms of physics for 16 worlds (TIMINGS.md). This module does the same work in one
+batch size, against ~2.6 ms of physics for 16 worlds (BENCHMARKS.md). This module does the same work in one
 numba-compiled pass over the envs, writing into numpy arrays that torch views without copying.
 
 The torch code (`reward.side_reward`, `StageTracker`, `EpisodeMetrics`, `observations.side_observation`) stays

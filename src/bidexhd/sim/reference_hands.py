@@ -80,7 +80,7 @@ class ReferenceConfig:
     palm_miss_share: float = 0.25
     """Largest share of tracked frames that may miss; above it the reference is flagged unusable. Looser than
     replay validation's 5 %: near the floating wrist's Euler singularity (inspect tasks turn the tool by up to
-    180°) the bounded hinge rates leave the palm turned off its target for a few frames (TIMINGS.md)."""
+    180°) the bounded hinge rates leave the palm turned off its target for a few frames (BENCHMARKS.md)."""
     retarget: RetargetConfig = field(default_factory=RetargetConfig)
     """The retargeting the reference is built from."""
 
