@@ -25,7 +25,8 @@ FAST_IK = RetargetConfig(first_iterations=30, iterations=2, max_reseeds=0)
 
 def bc_config(**changes) -> BCConfig:
     base = dict(category="pour", taskset=str(tiny_taskset_file()), k_future=1, num_points=16, hidden_sizes=(32,),
-                settle_steps=2, retarget=FAST_IK, env_overrides={"episode_length": 30}, num_envs=2, rollouts=4,
+                settle_steps=2, retarget=FAST_IK, env_overrides={"episode_length": 30, "approach_steps": None},
+                num_envs=2, rollouts=4,
                 nthread=1, iterations=2, batch_size=32, checkpoint_interval=1)
     return BCConfig(**{**base, **changes})
 

@@ -27,7 +27,8 @@ from test_train_teacher import tiny_config, tiny_taskset_file
 @functools.cache
 def teacher_run(algo: str = "ippo", episode_length: int = 12) -> str:
     run = Path(tempfile.mkdtemp(prefix=f"bidexhd-teacher-{algo}-")) / "run"
-    config = tiny_config(algo=algo, iterations=1, env_overrides={"episode_length": episode_length})
+    config = tiny_config(algo=algo, iterations=1,
+                         env_overrides={"episode_length": episode_length, "approach_steps": None})
     train_teacher(config, run, show_progress=False)
     return str(run)
 

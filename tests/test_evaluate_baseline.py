@@ -73,7 +73,7 @@ def test_hold_moves_no_joint_target():
     taskset = TaskSet.load(tiny_taskset())
     tasks = taskset.select(GROUP, "train")
     config = baseline_env_config("hold", seed=0)
-    config.episode_length = 6  # cross an automatic reset too
+    config.episode_length, config.approach_steps = 6, None  # cross an automatic reset too
     env = BimanualEnv(taskset, 2 * len(tasks), nthread=1, config=config, tasks=tasks)
     try:
         env.reset(seed=0)

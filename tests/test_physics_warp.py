@@ -198,7 +198,7 @@ def test_bench_and_train_commands_run_on_warp(tmp_path, capsys):
     run_dir = tmp_path / "run"
     assert main(["train", "teacher", "--backend", "warp", "--taskset", taskset, "--group", "(inspect, shape, figure)",
                  "--num-envs", "2", "--iterations", "1", "--net", "tiny", "--env", "episode_length=12",
-                 "--out", str(run_dir), "--no-progress"]) == 0
+                 "--env", "approach_steps=none", "--out", str(run_dir), "--no-progress"]) == 0
     config = json.loads((run_dir / "config.json").read_text())
     assert config["teacher"]["env_overrides"]["backend"] == "warp" and config["env"]["backend"] == "warp"
     assert (run_dir / "metrics.csv").read_text().count("\n") == 2

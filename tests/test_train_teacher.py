@@ -32,7 +32,7 @@ def tiny_taskset_file() -> Path:
 def tiny_config(**changes) -> TeacherConfig:
     base = dict(taskset=str(tiny_taskset_file()), group=GROUP, num_envs=2, nthread=1, iterations=2,
                 checkpoint_interval=1, hidden_sizes=(16, 16), mini_batches=2, learning_epochs=2,
-                env_overrides={"episode_length": 12})
+                env_overrides={"episode_length": 12, "approach_steps": None})
     return TeacherConfig(**{**base, **changes})
 
 
@@ -187,7 +187,7 @@ def test_cli_trains_and_resumes(tmp_path, capsys):
     out = tmp_path / "run"
     args = ["train", "teacher", "--taskset", str(tiny_taskset_file()), "--group", "(pour, vessel, vessel)",
             "--num-envs", "2", "--nthread", "1", "--iterations", "1", "--net", "8,8", "--ablation", "no-bonus",
-            "--env", "episode_length=12", "--out", str(out), "--no-progress", "--json"]
+            "--env", "episode_length=12", "--env", "approach_steps=none", "--out", str(out), "--no-progress", "--json"]
     assert main(args) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["iteration"] == 1 and Path(summary["checkpoint"]).exists()

@@ -35,7 +35,8 @@ class QuickstartBudget:
     student_points: int = 512
     eval_episodes: int
     episode_length: int | None = None
-    """EnvConfig.episode_length override (None: the default 300 control steps)."""
+    """A fixed EnvConfig.episode_length for short smoke runs (not raised to fit the tasks' segments); None: the
+    default 300 control steps, raised where a task needs more."""
     rollouts: int = 3
 
 
@@ -64,7 +65,8 @@ def quickstart_config(budget: QuickstartBudget, taskset: str | Path) -> Reproduc
         student_checkpoint_interval=max(1, budget.student_iterations // 4), bc=False,
         eval_episodes=budget.eval_episodes, rollouts=budget.rollouts,
         env_overrides={"action_mode": budget.action_mode,
-                       **({"episode_length": budget.episode_length} if budget.episode_length else {})})
+                       **({"episode_length": budget.episode_length, "approach_steps": None} if budget.episode_length
+                          else {})})
 
 
 def quickstart_stages(budget: QuickstartBudget, out: str | Path, benchmark: str = "grab_default") -> list[Stage]:
