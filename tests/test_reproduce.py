@@ -7,6 +7,7 @@ from dataclasses import replace
 
 import pytest
 
+from bidexhd.algorithms.teacher_config import TeacherConfig
 from bidexhd.cli.main import main
 from bidexhd.reproduce.config import PRESETS, preset
 from bidexhd.reproduce.plan import build_plan, check_same_config, is_done, run_plan
@@ -33,6 +34,7 @@ def test_the_paper_plan_has_every_table1_row_and_students_after_their_teachers(t
     teacher = stages[0].settings
     assert (teacher["num_envs"], teacher["hidden_sizes"]) == (15000, (1024, 1024, 512, 512))
     assert teacher["env_overrides"]["include_targets"] is False  # the paper's o_t: no target offsets, no stage flag
+    assert not any(key.startswith("assist.") for key in teacher["env_overrides"])  # the paper's physics throughout
     assert lift.settings["num_envs"] == 5000 and lift.settings["num_points"] == 512
     report = stages[-1]
     baselines = [s for s in stages if s.kind == "baseline"]
@@ -41,6 +43,15 @@ def test_the_paper_plan_has_every_table1_row_and_students_after_their_teachers(t
     assert report.kind == "report" and report.settings["runs"] == (
         [str(s.run_dir) for s in trained] + [str(s.run_dir / "evaluation.json") for s in baselines])
     assert PRESETS["cpu"].teacher_num_envs == 64 and "cpu" in preset("cpu").name
+
+
+def test_the_cpu_plan_helps_its_teachers_over_half_their_steps(tmp_path):
+    config = replace(PRESETS["cpu"], teacher_iterations=100)
+    teacher = next(s for s in build_plan(config, tmp_path, groups=GROUPS) if s.kind == "teacher").settings
+    assert {k: v for k, v in teacher["env_overrides"].items() if k.startswith("assist.")} == {
+        "assist.gravity": 0.0, "assist.friction": 3.0, "assist.steps": 100 * 8 // 2}
+    env = TeacherConfig(taskset="x.npz", env_overrides=teacher["env_overrides"]).env_config()
+    assert env.assist.scales(0) == (0.0, 3.0) and env.assist.scales(400) == (1.0, 1.0)
 
 
 def test_run_plan_marks_stages_done_and_resumes_after_an_interruption(tmp_path, capsys):

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from bidexhd.tasks.taskset import DEFAULT_TASKSET
-from bidexhd.utils.config_checks import check_counts, check_sizes
+from bidexhd.utils.config_checks import check_counts, check_number, check_sizes
 
 Group = tuple[str, str, str]
 TEACHER_ROWS = (("ippo", "none"), ("ppo", "none"), ("ippo", "no-stage1"), ("ippo", "no-gc"), ("ippo", "no-bonus"))
@@ -42,6 +42,10 @@ class ReproduceConfig:
     """Teacher actor/critic widths."""
     teacher_optimizer: str = "adam"
     """Teacher optimiser: adam (public code, every measured CPU run) or adamw (the paper's appendix)."""
+    teacher_assist_share: float = 0.5
+    """Share of each teacher run over which the physics assist (EnvConfig.assist: gravity ×0 and friction ×3 at
+    first) goes linearly to the true physics; 0: none (the paper). IPPO on (lift, vessel, figure) at 30
+    CPU-minutes: Train r2 0.494 with it, against 0.222 at 20 CPU-minutes without (BENCHMARKS.md)."""
     teacher_checkpoint_interval: int = 250
     """Iterations between teacher checkpoints: what an interrupted run loses at most."""
     student_teacher_algos: tuple[str, ...] = ("ippo", "ppo")
@@ -86,6 +90,7 @@ class ReproduceConfig:
         check_counts(self, ("teacher_checkpoint_interval", "student_checkpoint_interval", "rollouts", "seed"),
                      minimum=0)
         check_counts(self, ("nthread",), optional=True)
+        check_number(self, "teacher_assist_share", minimum=0, maximum=1)
         for name in ("teacher_net", "student_net"):
             check_sizes(self, name)
         unknown = [a for a in self.student_teacher_algos if (a, "none") not in self.teacher_rows]
@@ -99,7 +104,7 @@ class ReproduceConfig:
 PRESETS = {
     "paper": ReproduceConfig(name="paper", teacher_num_envs=15000, teacher_iterations=10000,
                              teacher_net=(1024, 1024, 512, 512), teacher_checkpoint_interval=500,
-                             teacher_optimizer="adamw",
+                             teacher_optimizer="adamw", teacher_assist_share=0.0,
                              student_num_envs=5000, student_iterations=5000, student_points=512,
                              student_net=(1024, 1024, 512, 512, 512, 256, 256), student_checkpoint_interval=500,
                              eval_episodes=10, device="cuda",

@@ -42,6 +42,16 @@ def resolve_groups(config: ReproduceConfig) -> tuple[Group, ...]:
     return tuple(g for g in taskset.groups() if taskset.select(g, "train"))
 
 
+def teacher_assist(config: ReproduceConfig) -> dict[str, Any]:
+    """The physics-assist overrides of a teacher run: help over `teacher_assist_share` of its control steps."""
+    from bidexhd.algorithms.teacher_config import TeacherConfig
+
+    if config.teacher_assist_share <= 0:
+        return {}
+    steps = round(config.teacher_assist_share * config.teacher_iterations * TeacherConfig().rollouts)
+    return {"assist.gravity": 0.0, "assist.friction": 3.0, "assist.steps": max(1, steps)}
+
+
 def build_plan(config: ReproduceConfig, out: str | Path, groups: tuple[Group, ...] | None = None) -> list[Stage]:
     out = Path(out)
     groups = groups if groups is not None else resolve_groups(config)
@@ -57,7 +67,8 @@ def build_plan(config: ReproduceConfig, out: str | Path, groups: tuple[Group, ..
             stages.append(Stage(f"teacher/{name}", "teacher", run_dir, {
                 **common, "group": group, "algo": algo, "ablation": ablation, "num_envs": config.teacher_num_envs,
                 "iterations": config.teacher_iterations, "hidden_sizes": config.teacher_net,
-                "checkpoint_interval": config.teacher_checkpoint_interval, "env_overrides": config.env_overrides,
+                "checkpoint_interval": config.teacher_checkpoint_interval,
+                "env_overrides": {**teacher_assist(config), **config.env_overrides},
                 "optimizer": config.teacher_optimizer}))
             stages.append(_evaluation(f"teacher/{name}", run_dir, config))
             if ablation == "none":

@@ -23,7 +23,8 @@ class QuickstartBudget:
     meets no stage 1), tracked segments of 19–68 frames, Train and Test New tasks."""
     action_mode: str = "absolute"
     """The teacher's EnvConfig.action_mode: the paper's absolute actions, which measured better than the residual
-    mode at 30 CPU-minutes on this group (BENCHMARKS.md, "Demonstration-guided teachers")."""
+    mode at 30 CPU-minutes on this group (BENCHMARKS.md, "Demonstration-guided teachers"). Teachers get the CPU
+    preset's physics assist over the first half of their iterations (ReproduceConfig.teacher_assist_share)."""
     pairs: int | None = None
     """Build only the group, from its first `pairs` benchmark pairs (None: the whole benchmark, every group)."""
     teacher_iterations: int
