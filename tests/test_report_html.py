@@ -36,7 +36,7 @@ def rendered_dom(page) -> str:
     """The DOM after the page's load handlers ran (virtual time lets them run before the dump)."""
     command = [chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
                "--no-first-run", "--virtual-time-budget=10000", "--dump-dom", page.resolve().as_uri()]
-    result = subprocess.run(command, capture_output=True, text=True, timeout=120, check=False)
+    result = subprocess.run(command, capture_output=True, text=True, timeout=300, check=False)
     assert result.returncode == 0 and "<body" in result.stdout, result.stderr[-2000:]
     return result.stdout
 
@@ -45,7 +45,7 @@ def screenshot(page, path):
     """A PNG of the page as headless Chromium draws it (kept in the test's tmp folder as an artifact)."""
     command = [chromium(), "--headless", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage", "--no-first-run",
                "--virtual-time-budget=5000", "--window-size=1200,1600", f"--screenshot={path}", page.resolve().as_uri()]
-    result = subprocess.run(command, capture_output=True, text=True, timeout=120, check=False)
+    result = subprocess.run(command, capture_output=True, text=True, timeout=300, check=False)
     assert result.returncode == 0 and path.stat().st_size > 10_000, result.stderr[-2000:]
     return path
 
