@@ -39,7 +39,8 @@ def screenshot(url: str, path: Path) -> np.ndarray:
     command = [chromium(), "--headless", "--no-sandbox", "--disable-dev-shm-usage", "--no-first-run",
                "--enable-unsafe-swiftshader", "--use-angle=swiftshader", "--window-size=960,640",
                "--virtual-time-budget=4000", f"--screenshot={path}", url]
-    result = subprocess.run(command, capture_output=True, text=True, timeout=300, check=False)  # software WebGL on a loaded 2-core machine is slow
+    # software WebGL is slow on a loaded 2-core machine: 30 s there when idle, over 90 s when oversubscribed
+    result = subprocess.run(command, capture_output=True, text=True, timeout=300, check=False)
     assert result.returncode == 0 and path.exists(), result.stderr[-2000:]
     return np.asarray(Image.open(path).convert("RGB"))
 
