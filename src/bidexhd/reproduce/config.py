@@ -45,7 +45,7 @@ class ReproduceConfig:
     teacher_assist_share: float = 0.5
     """Share of each teacher run over which the physics assist (EnvConfig.assist: gravity ×0 and friction ×3 at
     first) goes linearly to the true physics; 0: none (the paper). IPPO on (lift, vessel, figure) at 30
-    CPU-minutes: Train r2 0.494 with it, against 0.222 at 20 CPU-minutes without (BENCHMARKS.md)."""
+    CPU-minutes: Train r2 0.494 with it, 0.326 without (BENCHMARKS.md, "Physics assist")."""
     teacher_checkpoint_interval: int = 250
     """Iterations between teacher checkpoints: what an interrupted run loses at most."""
     student_teacher_algos: tuple[str, ...] = ("ippo", "ppo")
