@@ -83,3 +83,17 @@ def test_objects_lifted_without_gravity_stay_up_and_fall_with_it():
         finally:
             env.close()
     assert abs(heights[0.0]) < 0.005 and heights[1.0] < -0.02, heights
+
+
+def test_students_are_evaluated_without_their_teachers_training_aids():
+    """A student checkpoint carries its teacher's config, assist and reference-state starts included: evaluation
+    must drop both, as it does for the teacher itself."""
+    from bidexhd.algorithms.evaluate_student import student_env_config
+    from bidexhd.algorithms.teacher_config import TeacherConfig
+
+    teacher = TeacherConfig(taskset="x.npz", env_overrides={"action_mode": "residual", "reference_start_share": 0.5,
+                                                            "assist.gravity": 0.0, "assist.steps": 100})
+    assert teacher.env_config().assist.active
+    config = student_env_config({"teacher_config": teacher.to_dict()}, seed=3)
+    assert not config.assist.active and config.reference_start_share == 0.0
+    assert (config.action_mode, config.seed) == ("residual", 3)

@@ -29,6 +29,7 @@ from bidexhd.algorithms.student_policy import build_students, student_actions
 from bidexhd.algorithms.student_run import group_tasks
 from bidexhd.algorithms.teacher_config import TeacherConfig
 from bidexhd.sim.env import BimanualEnv
+from bidexhd.sim.env_config import EnvConfig, without_training_aids
 from bidexhd.sim.observation_layout import PROPRIO_SIZE
 from bidexhd.sim.student_observations import StudentObservations
 from bidexhd.tasks.fingerprint import taskset_fingerprint
@@ -44,15 +45,19 @@ def load_students(payload: dict[str, Any]) -> tuple[Any, torch.nn.ModuleDict]:
     return config, students.eval()
 
 
+def student_env_config(payload: dict[str, Any], seed: int) -> EnvConfig:
+    """The env a student or BC checkpoint is evaluated in: its teachers' (or BC's recipe), without their training
+    aids (physics assist, reference-state starts), its reset noise seeded by `seed`."""
+    return without_training_aids(TeacherConfig.from_dict(payload["teacher_config"]).env_config(), seed=seed)
+
+
 def evaluate_student(path: Path, payload: dict[str, Any], *, taskset: str | Path | None = None, episodes: int = 4,
                      nthread: int | None = None, seed: int = 0, show_progress: bool = False) -> dict[str, Any]:
     kind = payload["policy"]
     config, students = load_students(payload)
     if config.torch_threads:
         torch.set_num_threads(config.torch_threads)
-    recipe = TeacherConfig.from_dict(payload["teacher_config"])
-    env_config = recipe.env_config()
-    env_config.seed = seed
+    env_config = student_env_config(payload, seed)
     taskset_path = str(taskset or policy_taskset(payload))
     loaded = TaskSet.load(taskset_path)
     groups = run_groups(payload)

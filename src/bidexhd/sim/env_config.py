@@ -39,10 +39,11 @@ class EnvConfig:
     reference_start_share: float = 0.0
     """Residual mode, training only: the share of resets that start at a random frame of the approach or grasp
     segment (hands posed from the reference, objects at their start pose, the stage-1 clock at that frame).
-    Evaluation always starts from the task's true initial state (evaluate.py sets this to 0)."""
+    Evaluation always starts from the task's true initial state (`without_training_aids` sets this to 0)."""
     assist: AssistConfig = field(default_factory=AssistConfig)
     """Training only: weaker gravity and more friction at first, going linearly to the true physics
-    (sim/physics_assist.py; e.g. --env assist.gravity=0 assist.friction=3 assist.steps=15000). Off by default."""
+    (sim/physics_assist.py; e.g. --env assist.gravity=0 --env assist.friction=3 --env assist.steps=15000). Off by
+    default; evaluation, baselines and students drop it (`without_training_aids`)."""
     delta_scale: float = 0.05
     """Largest target change per control step in delta mode, as a fraction of the joint range."""
     hand_smoothing: float = 0.1
