@@ -47,7 +47,7 @@ def collectives(rank: DistributedContext, out_dir: str) -> None:
 def train(rank: DistributedContext, kind: str, config_file: str, run_dir: str, out_dir: str) -> None:
     from skrl.models.torch.base import Model
 
-    from bidexhd.algorithms import dagger
+    from bidexhd.algorithms import dagger, runner
     from bidexhd.algorithms import train_teacher as teacher_loop
     from bidexhd.algorithms.student_config import StudentConfig
     from bidexhd.algorithms.teacher_config import TeacherConfig
@@ -55,7 +55,7 @@ def train(rank: DistributedContext, kind: str, config_file: str, run_dir: str, o
 
     skrl_reduce, our_average = Model.reduce_parameters, DistributedContext.average_gradients
     build_teacher, checkpoint_modules, save_checkpoint = (teacher_loop.build_teacher, dagger.checkpoint_modules,
-                                                          dagger.save_checkpoint)
+                                                          runner.save_checkpoint)
     reductions, applied, saves, watched = [], [], [], []
     reduced_grads: dict[int, torch.Tensor] = {}  # by id of the parameter: the gradient its all-reduce returned
 
@@ -89,7 +89,7 @@ def train(rank: DistributedContext, kind: str, config_file: str, run_dir: str, o
     DistributedContext.average_gradients = lambda ctx, module: recorded(module, lambda: our_average(ctx, module))
     register_optimizer_step_pre_hook(check_applied)
     teacher_loop.build_teacher, dagger.checkpoint_modules = watched_teacher, watched_students
-    teacher_loop.save_checkpoint = dagger.save_checkpoint = recorded_save
+    runner.save_checkpoint = recorded_save
     config = json.loads(Path(config_file).read_text())
     if kind == "teacher":
         teacher_loop.train_teacher(TeacherConfig.from_dict(config), run_dir, show_progress=False)

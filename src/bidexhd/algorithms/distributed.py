@@ -4,9 +4,10 @@ own envs, one shared set of weights.
 skrl does the learning side once `skrl.config.torch` says the run is distributed: it broadcasts rank 0's
 initial policy and value weights, averages gradients over the ranks after every backward pass (before the
 gradient clip) and averages the KL of the adaptive learning rate. This module does the rest: the process
-group, the rank's device and seeds, its share of the tasks, observation statistics pooled over all ranks, the
-run's metrics pooled over all ranks, and a stop that every rank agrees on. Only rank 0 writes the run
-directory, its checkpoints and logs, and shows a progress bar.
+group, the rank's device and seeds, its share of the tasks, the run's metrics pooled over all ranks, and a stop
+that every rank agrees on; what touches skrl's own distributed state (telling it the run, pooling its
+observation scalers) is `skrl_distributed.py`, the one module that reads skrl's private fields. Only rank 0
+writes the run directory, its checkpoints and logs, and shows a progress bar.
 
 skrl 2.1 calls `init_process_group("nccl")` while it is imported whenever WORLD_SIZE > 1, which fails on
 CPU-only machines. `init_distributed` therefore creates the process group itself (gloo on CPU, nccl on CUDA)
@@ -18,9 +19,7 @@ from __future__ import annotations
 
 import atexit
 import os
-import sys
-from collections.abc import Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
@@ -76,7 +75,8 @@ class DistributedContext:
         return max(1, (os.cpu_count() or 1) // self.local_world_size)
 
     # ---- collectives: every rank must call these at the same point, in the same order ----------------------
-    def _collective_device(self) -> torch.device:
+    def collective_device(self) -> torch.device:
+        """Where collectives' tensors live: the rank's GPU under nccl, the CPU under gloo."""
         return torch.device(self.device) if dist.get_backend() == "nccl" else torch.device("cpu")
 
     def summed(self, values: Mapping[str, Any]) -> dict[str, Any]:
@@ -85,7 +85,7 @@ class DistributedContext:
             return dict(values)
         flat = {(k, s): float(x) for k, v in values.items() for s, x in (v.items() if isinstance(v, Mapping)
                                                                          else [(None, v)])}
-        total = torch.tensor(list(flat.values()), dtype=torch.float64, device=self._collective_device())
+        total = torch.tensor(list(flat.values()), dtype=torch.float64, device=self.collective_device())
         dist.all_reduce(total)
         result: dict[str, Any] = {}
         for (key, sub), value in zip(flat, total.tolist(), strict=True):
@@ -112,7 +112,7 @@ class DistributedContext:
         resumed from different checkpoints would wait for each other forever)."""
         if not self.distributed:
             return
-        extremes = torch.tensor([value, -value], dtype=torch.float64, device=self._collective_device())
+        extremes = torch.tensor([value, -value], dtype=torch.float64, device=self.collective_device())
         dist.all_reduce(extremes, op=dist.ReduceOp.MAX)
         high, low = int(extremes[0]), -int(extremes[1])
         if high != low:
@@ -130,7 +130,7 @@ class DistributedContext:
         """The rows of every rank's `x` (the same shape on every rank), rank 0's first."""
         if not self.distributed:
             return x
-        local = x.contiguous().to(self._collective_device())
+        local = x.contiguous().to(self.collective_device())
         parts = [torch.empty_like(local) for _ in range(self.world_size)]
         dist.all_gather(parts, local)
         return torch.cat(parts).to(x.device)
@@ -156,49 +156,6 @@ class DistributedContext:
     def barrier(self) -> None:
         if self.distributed:
             dist.barrier()
-
-    @contextmanager
-    def frozen_skrl_agents(self) -> Iterator[None]:
-        """Build skrl agents that never learn (a student's teachers, loaded from their checkpoint on every rank)
-        without skrl's start-up broadcast: the ranks may build different numbers of them (only the teachers of
-        the groups their envs run), and mismatched collectives would hang."""
-        if not self.distributed:
-            yield
-            return
-        import skrl
-
-        skrl.config.torch._is_distributed = False
-        try:
-            yield
-        finally:
-            skrl.config.torch._is_distributed = True
-
-    def pool_scaler_statistics(self, modules: Mapping[str, Mapping[str, Any]]) -> None:
-        """Make every skrl RunningStandardScaler among `modules` learn from the batches of all ranks.
-
-        skrl updates a scaler from the local mini-batch only, so the ranks' observation statistics would drift
-        apart and identical weights would see differently scaled inputs. A pre-forward hook turns each training
-        call into an update with the statistics of the union of the ranks' batches (one all-reduce), so the
-        scalers stay identical on all ranks and equal to one scaler that saw every batch."""
-        if not self.distributed:
-            return
-        from skrl.resources.preprocessors.torch import RunningStandardScaler
-
-        for named in modules.values():
-            for module in named.values():
-                if isinstance(module, RunningStandardScaler):
-                    module.register_forward_pre_hook(self._update_scaler_from_all_ranks, with_kwargs=True)
-
-    def _update_scaler_from_all_ranks(self, scaler, args: tuple, kwargs: dict) -> tuple[tuple, dict] | None:
-        x = args[0] if args else kwargs.get("x")
-        if not kwargs.get("train") or x is None:
-            return None
-        with torch.no_grad():
-            sums = moment_sums(x.reshape(-1, x.shape[-1]) if x.dim() == 3 else x).to(self._collective_device())
-            dist.all_reduce(sums)
-            mean, var, count = moments_from_sums(sums.to(scaler.running_mean.device))
-            scaler._parallel_variance(mean, var, count)
-        return args, {**kwargs, "train": False}  # already updated: skrl must not add the local batch again
 
 
 SINGLE_PROCESS = DistributedContext()
@@ -244,29 +201,12 @@ def init_distributed(device: str = "cpu") -> DistributedContext:
     elif dist.get_backend() != backend:
         raise RuntimeError(f"--device {device} needs the {backend} backend, but the process group already uses "
                            f"{dist.get_backend()} (skrl initialises nccl when it is imported first)")
-    _tell_skrl(rank, local_rank, world_size, device)
+    from bidexhd.algorithms.skrl_distributed import tell_skrl  # imports skrl: only once the group exists
+
+    tell_skrl(rank, local_rank, world_size, device)
     return DistributedContext(rank, local_rank, world_size, local_world_size, device)
 
 
 def _destroy_process_group() -> None:
     if dist.is_initialized():
         dist.destroy_process_group()
-
-
-def _tell_skrl(rank: int, local_rank: int, world_size: int, device: str) -> None:
-    saved = os.environ["WORLD_SIZE"]
-    if "skrl" not in sys.modules:  # import it with the run hidden, or it calls init_process_group("nccl") again
-        os.environ["WORLD_SIZE"] = "1"
-    try:
-        import skrl
-    finally:
-        os.environ["WORLD_SIZE"] = saved
-
-    # skrl 2.1 reads these once, from the environment, and offers no setter; its agents read only the properties
-    torch_config = skrl.config.torch
-    if not all(hasattr(torch_config, name) for name in ("_rank", "_local_rank", "_world_size", "_is_distributed")):
-        raise RuntimeError(f"skrl {skrl.__version__}: skrl.config.torch has no _rank/_world_size; "
-                           "bidexhd's distributed set-up supports skrl 2.1")
-    torch_config._rank, torch_config._local_rank, torch_config._world_size = rank, local_rank, world_size
-    torch_config._is_distributed = True
-    torch_config.device = device

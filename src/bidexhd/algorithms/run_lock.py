@@ -13,20 +13,16 @@ flock on NFS is emulated with POSIX locks (Linux ≥ 2.6.12), which lock across 
 from __future__ import annotations
 
 import fcntl
-import functools
 import json
 import os
 import socket
 import sys
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TypeVar
 
-from bidexhd.algorithms.distributed import SINGLE_PROCESS, DistributedContext, init_distributed
-
-T = TypeVar("T")
+from bidexhd.algorithms.distributed import SINGLE_PROCESS, DistributedContext
 
 LOCK_FILE = ".lock"
 
@@ -37,17 +33,6 @@ class RunDirectoryBusy(RuntimeError):
 
 class RunDirectoryError(ValueError):
     """The path given as a run directory cannot be one (a file, say)."""
-
-
-def locks_run_dir(train: Callable[..., T]) -> Callable[..., T]:
-    """`train(config, run_dir, ...)` run while holding RUN_DIR's lock (`config.device` picks the torchrun backend)."""
-
-    @functools.wraps(train)
-    def locked(config, run_dir: str | Path, *args, **kwargs) -> T:
-        with run_dir_lock(run_dir, init_distributed(config.device)):
-            return train(config, run_dir, *args, **kwargs)
-
-    return locked
 
 
 @contextmanager

@@ -49,6 +49,9 @@ class ImitationConfig:
     """Head activation (public code: ELU)."""
     checkpoint_interval: int = 100
     """Write a checkpoint every this many iterations; 0: only at the end."""
+    cpu_budget_minutes: float | None = None
+    """Stop (with a checkpoint) once the run's process CPU time, summed over resumes, reaches this; None: no
+    limit (as for teachers)."""
     seed: int = 0
     """Seed of torch, numpy, Python, the env's reset noise and the point sampling."""
     device: str = "cpu"
@@ -70,6 +73,7 @@ class ImitationConfig:
             check_number(self, name, minimum=0)
         for name in ("huber_delta", "learning_rate"):
             check_number(self, name, above=0)
+        check_number(self, "cpu_budget_minutes", above=0, optional=True)
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

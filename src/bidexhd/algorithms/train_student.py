@@ -11,8 +11,8 @@ from pathlib import Path
 
 from bidexhd.algorithms.dagger import run_dagger
 from bidexhd.algorithms.student_config import StudentConfig
-from bidexhd.algorithms.student_run import resume_run_config
-from bidexhd.algorithms.train_teacher import TrainResult
+from bidexhd.algorithms.run_dir import resume_run_config
+from bidexhd.algorithms.runner import TrainResult
 
 
 def train_student(config: StudentConfig, run_dir: str | Path, *, resume: bool = False,
@@ -21,5 +21,5 @@ def train_student(config: StudentConfig, run_dir: str | Path, *, resume: bool = 
 
 
 def resume_student_config(run_dir: str | Path, **changes) -> StudentConfig | None:
-    """The config of the run's latest checkpoint with `changes` (iterations, checkpoint_interval); None if none."""
+    """The config of the run's latest checkpoint with `changes` (RESUMABLE_CHANGES, None = keep); None if none."""
     return resume_run_config(run_dir, StudentConfig, **changes)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 
+from bidexhd.algorithms.resumable import RESUMABLE_CHANGES
 from bidexhd.cli import train_student
 from bidexhd.cli.config_flags import (
     DeferredFlagsParser,
@@ -27,7 +28,7 @@ TEACHER_FLAGS = {
     "torch_threads": FlagSpec(parse=threads_or_default),
 }
 """Where a teacher flag differs from its field: its name or how its value is written."""
-RESUMED_TEACHER_FLAGS = ("iterations", "checkpoint_interval", "cpu_budget_minutes")
+RESUMED_TEACHER_FLAGS = RESUMABLE_CHANGES
 """The config fields a `--resume` takes from the command line; the others come from the checkpoint."""
 
 

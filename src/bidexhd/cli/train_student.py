@@ -6,6 +6,7 @@ import argparse
 import os
 from pathlib import Path
 
+from bidexhd.algorithms.resumable import RESUMABLE_CHANGES
 from bidexhd.cli.config_flags import (
     FlagSpec,
     add_config_flags,
@@ -31,7 +32,7 @@ BC_FLAGS = {**IMITATION_FLAGS, "groups": FlagSpec(flag="--group", parse=parse_gr
             "env_overrides": FlagSpec(flag="--env", parse=parse_override, repeat=True, metavar="KEY=VALUE")}
 BC_SKIP = ("retarget",)
 """BC config fields without a flag: the retargeting settings are nested (set them in a reproduce config)."""
-RESUMED_FLAGS = ("iterations", "checkpoint_interval")
+RESUMED_FLAGS = RESUMABLE_CHANGES
 """The config fields a `--resume` takes from the command line; the others come from the checkpoint."""
 
 
