@@ -15,7 +15,8 @@ import pytest
 import torch
 
 from bidexhd.algorithms.checkpoint import latest_checkpoint
-from bidexhd.algorithms.distributed import DistributedContext, init_distributed, moment_sums, moments_from_sums
+from bidexhd.algorithms.distributed import DistributedContext, init_distributed
+from bidexhd.algorithms.skrl_distributed import moment_sums, moments_from_sums
 from test_dagger import student_config
 from test_train_teacher import tiny_config
 

@@ -26,7 +26,6 @@ from torch import Tensor, nn
 from bidexhd.algorithms.algorithm import RunSetup
 from bidexhd.algorithms.distributed import SINGLE_PROCESS, DistributedContext
 from bidexhd.algorithms.runner import TrainResult, train
-from bidexhd.algorithms.skrl_distributed import frozen_skrl_agents
 from bidexhd.algorithms.student_config import StudentConfig
 from bidexhd.algorithms.student_policy import build_students, student_actions
 from bidexhd.algorithms.student_run import category_groups, checkpoint_modules, group_tasks
@@ -99,7 +98,7 @@ class DAgger:
         self.env = self.view = BimanualEnv(taskset, config.num_envs, nthread=rank.rollout_threads(config.nthread),
                                            config=self.env_config, tasks=rank.rank_tasks(tasks, config.num_envs),
                                            device=rank.device)
-        with frozen_skrl_agents(rank):
+        with rank.frozen_skrl_agents():
             self.pool = TeacherPool(runs, self.env)
         self.observer = StudentObservations(self.env, config.k_future, config.num_points, config.point_noise, self.seed)
         self.students = build_students(PROPRIO_SIZE + 3 * config.k_future, config.num_points, config.hidden_sizes,

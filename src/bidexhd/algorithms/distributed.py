@@ -19,13 +19,16 @@ from __future__ import annotations
 
 import atexit
 import os
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
 import numpy as np
 import torch
 import torch.distributed as dist
+
+from bidexhd.algorithms.skrl_distributed import pool_scalers, skrl_not_distributed, tell_skrl
 
 T = TypeVar("T")
 
@@ -157,24 +160,30 @@ class DistributedContext:
         if self.distributed:
             dist.barrier()
 
+    # ---- skrl's side of the run (`skrl_distributed.py` touches its private state) ---------------------------
+    @contextmanager
+    def frozen_skrl_agents(self) -> Iterator[None]:
+        """Build skrl agents that never learn (a student's teachers, loaded from their checkpoint on every rank)
+        without skrl's start-up broadcast: the ranks may build different numbers of them (only the teachers of
+        the groups their envs run), and mismatched collectives would hang."""
+        if not self.distributed:
+            yield
+            return
+        with skrl_not_distributed():
+            yield
+
+    def pool_scaler_statistics(self, modules: Mapping[str, Mapping[str, Any]]) -> None:
+        """Make every skrl RunningStandardScaler among `modules` learn from the batches of all ranks.
+
+        skrl updates a scaler from the local mini-batch only, so the ranks' observation statistics would drift
+        apart and identical weights would see differently scaled inputs. A pre-forward hook turns each training
+        call into an update with the statistics of the union of the ranks' batches (one all-reduce), so the
+        scalers stay identical on all ranks and equal to one scaler that saw every batch."""
+        if self.distributed:
+            pool_scalers(modules, self.collective_device())
+
 
 SINGLE_PROCESS = DistributedContext()
-
-
-def moment_sums(batch: torch.Tensor) -> torch.Tensor:
-    """[n, Σx, Σx²] of a (n, features) batch in float64, flattened: summing these over batches and handing the
-    total to `moments_from_sums` gives the mean and variance of the batches put together."""
-    x = batch.double()
-    return torch.cat([torch.tensor([x.shape[0]], dtype=torch.float64, device=x.device), x.sum(0), (x * x).sum(0)])
-
-
-def moments_from_sums(sums: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, int]:
-    """Mean, unbiased variance (as torch.var, which skrl's scaler uses) and count from summed `moment_sums`."""
-    count, rest = sums[0], sums[1:]
-    total, squares = rest.chunk(2)
-    mean = total / count
-    var = (squares - count * mean * mean).clamp(min=0.0) / (count - 1).clamp(min=1.0)
-    return mean, var, int(count.item())
 
 
 def init_distributed(device: str = "cpu") -> DistributedContext:
@@ -201,8 +210,6 @@ def init_distributed(device: str = "cpu") -> DistributedContext:
     elif dist.get_backend() != backend:
         raise RuntimeError(f"--device {device} needs the {backend} backend, but the process group already uses "
                            f"{dist.get_backend()} (skrl initialises nccl when it is imported first)")
-    from bidexhd.algorithms.skrl_distributed import tell_skrl  # imports skrl: only once the group exists
-
     tell_skrl(rank, local_rank, world_size, device)
     return DistributedContext(rank, local_rank, world_size, local_world_size, device)
 

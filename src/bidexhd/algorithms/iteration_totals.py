@@ -50,4 +50,5 @@ class IterationTotals:
 
     def term_means(self, rank: DistributedContext) -> dict[str, dict[str, float]]:
         """Each reward term's mean per step and side, averaged over the ranks (TensorBoard's reward_terms/)."""
-        return rank.averaged({t: {s: v / max(self.steps, 1) for s, v in sides.items()} for t, sides in self.terms.items()})
+        steps = max(self.steps, 1)
+        return rank.averaged({t: {s: v / steps for s, v in sides.items()} for t, sides in self.terms.items()})

@@ -19,8 +19,6 @@ from typing import Any
 import torch
 import torch.distributed as dist
 
-from bidexhd.algorithms.distributed import DistributedContext, moment_sums, moments_from_sums
-
 _FIELDS = ("_rank", "_local_rank", "_world_size", "_is_distributed")
 
 
@@ -44,13 +42,8 @@ def tell_skrl(rank: int, local_rank: int, world_size: int, device: str) -> None:
 
 
 @contextmanager
-def frozen_skrl_agents(rank: DistributedContext) -> Iterator[None]:
-    """Build skrl agents that never learn (a student's teachers, loaded from their checkpoint on every rank)
-    without skrl's start-up broadcast: the ranks may build different numbers of them (only the teachers of
-    the groups their envs run), and mismatched collectives would hang."""
-    if not rank.distributed:
-        yield
-        return
+def skrl_not_distributed() -> Iterator[None]:
+    """skrl told, for the block, that the run is not distributed (`DistributedContext.frozen_skrl_agents`)."""
     import skrl
 
     skrl.config.torch._is_distributed = False
@@ -60,15 +53,10 @@ def frozen_skrl_agents(rank: DistributedContext) -> Iterator[None]:
         skrl.config.torch._is_distributed = True
 
 
-def pool_scaler_statistics(rank: DistributedContext, modules: Mapping[str, Mapping[str, Any]]) -> None:
-    """Make every skrl RunningStandardScaler among `modules` learn from the batches of all ranks.
-
-    skrl updates a scaler from the local mini-batch only, so the ranks' observation statistics would drift
-    apart and identical weights would see differently scaled inputs. A pre-forward hook turns each training
-    call into an update with the statistics of the union of the ranks' batches (one all-reduce), so the
-    scalers stay identical on all ranks and equal to one scaler that saw every batch."""
-    if not rank.distributed:
-        return
+def pool_scalers(modules: Mapping[str, Mapping[str, Any]], collective_device: torch.device) -> None:
+    """Every skrl RunningStandardScaler among `modules` updated, in training calls, from the union of the ranks'
+    batches (one all-reduce of their moment sums on `collective_device`) instead of the local batch
+    (`DistributedContext.pool_scaler_statistics`)."""
     from skrl.resources.preprocessors.torch import RunningStandardScaler
 
     def update_from_all_ranks(scaler, args: tuple, kwargs: dict) -> tuple[tuple, dict] | None:
@@ -76,7 +64,7 @@ def pool_scaler_statistics(rank: DistributedContext, modules: Mapping[str, Mappi
         if not kwargs.get("train") or x is None:
             return None
         with torch.no_grad():
-            sums = moment_sums(x.reshape(-1, x.shape[-1]) if x.dim() == 3 else x).to(rank.collective_device())
+            sums = moment_sums(x.reshape(-1, x.shape[-1]) if x.dim() == 3 else x).to(collective_device)
             dist.all_reduce(sums)
             mean, var, count = moments_from_sums(sums.to(scaler.running_mean.device))
             scaler._parallel_variance(mean, var, count)
@@ -86,3 +74,19 @@ def pool_scaler_statistics(rank: DistributedContext, modules: Mapping[str, Mappi
         for module in named.values():
             if isinstance(module, RunningStandardScaler):
                 module.register_forward_pre_hook(update_from_all_ranks, with_kwargs=True)
+
+
+def moment_sums(batch: torch.Tensor) -> torch.Tensor:
+    """[n, Σx, Σx²] of a (n, features) batch in float64, flattened: summing these over batches and handing the
+    total to `moments_from_sums` gives the mean and variance of the batches put together."""
+    x = batch.double()
+    return torch.cat([torch.tensor([x.shape[0]], dtype=torch.float64, device=x.device), x.sum(0), (x * x).sum(0)])
+
+
+def moments_from_sums(sums: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, int]:
+    """Mean, unbiased variance (as torch.var, which skrl's scaler uses) and count from summed `moment_sums`."""
+    count, rest = sums[0], sums[1:]
+    total, squares = rest.chunk(2)
+    mean = total / count
+    var = (squares - count * mean * mean).clamp(min=0.0) / (count - 1).clamp(min=1.0)
+    return mean, var, int(count.item())

@@ -10,9 +10,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from bidexhd.algorithms.dagger import run_dagger
-from bidexhd.algorithms.student_config import StudentConfig
 from bidexhd.algorithms.run_dir import resume_run_config
 from bidexhd.algorithms.runner import TrainResult
+from bidexhd.algorithms.student_config import StudentConfig
 
 
 def train_student(config: StudentConfig, run_dir: str | Path, *, resume: bool = False,

@@ -22,7 +22,6 @@ from bidexhd.algorithms.agents import build_teacher
 from bidexhd.algorithms.algorithm import RunSetup
 from bidexhd.algorithms.run_dir import resume_run_config
 from bidexhd.algorithms.runner import TrainResult, train
-from bidexhd.algorithms.skrl_distributed import pool_scaler_statistics
 from bidexhd.algorithms.skrl_writer import resume_skrl_writer
 from bidexhd.algorithms.teacher_config import TeacherConfig
 from bidexhd.sim.env import BimanualEnv
@@ -47,13 +46,14 @@ class SkrlTeacher:
             raise ValueError(f"group {config.group} has no Train tasks in {config.taskset}")
         self.env_config, self.task_ids, self.rollouts = config.env_config(), [t.task_id for t in tasks], config.rollouts
         self.env = BimanualEnv(taskset, config.num_envs, nthread=rank.rollout_threads(config.nthread),
-                               config=self.env_config, tasks=rank.rank_tasks(tasks, config.num_envs), device=rank.device)
+                               config=self.env_config, tasks=rank.rank_tasks(tasks, config.num_envs),
+                               device=rank.device)
         if rank.is_main:
             setup.run_dir.mkdir(parents=True, exist_ok=True)
         self.teacher = build_teacher(replace(config, device=rank.device), self.env, log_dir=setup.run_dir,
                                      write_interval=config.rollouts)
         self.teacher.agent.enable_training_mode(True)  # skrl agents store transitions and update only in training mode
-        pool_scaler_statistics(rank, self.teacher.modules)
+        rank.pool_scaler_statistics(self.teacher.modules)
         self.view, self.timesteps = self.teacher.env, config.iterations * config.rollouts
         self.obs: Any = None
         self.states: Any = None
