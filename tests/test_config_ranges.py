@@ -21,7 +21,7 @@ from bidexhd.sim.env_config import EnvConfig
     (TeacherConfig, "cpu_budget_minutes", -1.0), (TeacherConfig, "learning_rate", float("nan")),
     (TeacherConfig, "discount", 1.5), (TeacherConfig, "hidden_sizes", (64, 0)), (TeacherConfig, "num_envs", True),
     (StudentConfig, "num_points", 0), (StudentConfig, "mini_batches", 0), (StudentConfig, "expert_probability", 2.0),
-    (BCConfig, "batch_size", 0), (BCConfig, "settle_steps", -1),
+    (StudentConfig, "cpu_budget_minutes", 0.0), (BCConfig, "batch_size", 0), (BCConfig, "settle_steps", -1),
     (EnvConfig, "episode_length", 0), (EnvConfig, "u", 0), (EnvConfig, "thresholds", ()),
     (EnvConfig, "object_noise", -0.1),
 ])
