@@ -132,7 +132,7 @@ def fresh_calls():
 
 
 def run(config: FakeConfig, run_dir: Path, resume: bool = False, algorithm: type = FakeAlgorithm):
-    return train(algorithm, algorithm.kind, config, run_dir, resume=resume, show_progress=False)
+    return train(algorithm, config, run_dir, resume=resume, show_progress=False)
 
 
 def weights(path: Path) -> dict[str, torch.Tensor]:

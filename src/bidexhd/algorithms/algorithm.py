@@ -71,3 +71,11 @@ class Algorithm(Protocol):
 
     def update(self) -> dict[str, float]:
         """Learn from the iteration; its `columns` for metrics.csv (averaged over the ranks by the runner)."""
+
+
+class AlgorithmClass(Protocol):
+    """An Algorithm's class: its kind is known before it is built (a resume checks the checkpoint's first)."""
+
+    kind: str
+
+    def __call__(self, config: Any, setup: RunSetup) -> Algorithm: ...

@@ -162,4 +162,4 @@ class DAgger:
 
 def run_dagger(config: StudentConfig, run_dir: str | Path, *, resume: bool = False,
                show_progress: bool = True) -> TrainResult:
-    return train(DAgger, DAgger.kind, config, run_dir, resume=resume, show_progress=show_progress)
+    return train(DAgger, config, run_dir, resume=resume, show_progress=show_progress)

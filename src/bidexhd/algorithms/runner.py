@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import random
 import time
-from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any, Protocol
@@ -28,7 +27,7 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from bidexhd.algorithms.algorithm import Algorithm, RunSetup
+from bidexhd.algorithms.algorithm import Algorithm, AlgorithmClass, RunSetup
 from bidexhd.algorithms.checkpoint import checkpoint_path, restore_modules, save_checkpoint, set_rng_state
 from bidexhd.algorithms.distributed import init_distributed
 from bidexhd.algorithms.interrupts import StopRequest
@@ -70,14 +69,14 @@ def seed_everything(seed: int, torch_threads: int | None) -> None:
     torch.manual_seed(seed)
 
 
-def train(algorithm: Callable[[Any, RunSetup], Algorithm], kind: str, config: RunConfig, run_dir: str | Path, *,
-          resume: bool = False, show_progress: bool = True) -> TrainResult:
-    """Train `algorithm(config, setup)` (an Algorithm of `kind`) into `run_dir`, holding its lock; `resume`
-    continues from its newest checkpoint that loads (a fresh run without one)."""
+def train(algorithm: AlgorithmClass, config: RunConfig, run_dir: str | Path, *, resume: bool = False,
+          show_progress: bool = True) -> TrainResult:
+    """Train `algorithm(config, setup)` into `run_dir`, holding its lock; `resume` continues from its newest
+    checkpoint that loads (a fresh run without one)."""
     run_dir = Path(run_dir)
     rank = init_distributed(config.device)  # rank 0 of 1 unless started by torchrun
     with run_dir_lock(run_dir, rank):
-        checkpoint = open_run(run_dir, config, kind, resume, writer=rank.is_main)
+        checkpoint = open_run(run_dir, config, algorithm.kind, resume, writer=rank.is_main)
         seed_everything(rank.seed(config.seed), config.torch_threads)  # the ranks explore differently
         setup = RunSetup(rank, run_dir, rank.seed(config.seed), checkpoint is not None, show_progress)
         return _Run(algorithm(config, setup), config, setup, checkpoint).loop()
@@ -177,8 +176,7 @@ class _Run:
             metrics = a.update()
         steps = (a.env.num_envs if a.env is not None else 0) * a.rollouts  # this rank's
         row = totals.row(rank, self.stats, completed=iteration + 1, env_steps=self.env_steps + steps * rank.world_size,
-                         wall_s=self.wall_s(),
-                         env_steps_per_iteration=steps, elapsed=time.perf_counter() - began)
+                         wall_s=self.wall_s(), env_steps_per_iteration=steps, elapsed=time.perf_counter() - began)
         row.update(rank.averaged(metrics), cpu_s=self.cpu_s())
         self.terms = totals.term_means(rank)
         return row

@@ -114,7 +114,7 @@ class BehaviourCloning:
 
 
 def train_bc(config: BCConfig, run_dir: str | Path, *, resume: bool = False, show_progress: bool = True) -> TrainResult:
-    return train(BehaviourCloning, BehaviourCloning.kind, config, run_dir, resume=resume, show_progress=show_progress)
+    return train(BehaviourCloning, config, run_dir, resume=resume, show_progress=show_progress)
 
 
 def resume_bc_config(run_dir: str | Path, **changes) -> BCConfig | None:

@@ -98,7 +98,7 @@ class SkrlTeacher:
 
 def train_teacher(config: TeacherConfig, run_dir: str | Path, *, resume: bool = False,
                   show_progress: bool = True) -> TrainResult:
-    return train(SkrlTeacher, SkrlTeacher.kind, config, run_dir, resume=resume, show_progress=show_progress)
+    return train(SkrlTeacher, config, run_dir, resume=resume, show_progress=show_progress)
 
 
 def resume_config(run_dir: str | Path, **changes) -> TeacherConfig | None:
