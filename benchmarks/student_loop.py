@@ -34,12 +34,12 @@ from bidexhd.algorithms.dagger import run_dagger
 from bidexhd.algorithms.run_log import RunLog
 from bidexhd.algorithms.student_config import StudentConfig
 from bidexhd.algorithms.student_run import category_groups, group_tasks
-from bidexhd.algorithms.teacher_config import parse_override
 from bidexhd.algorithms.teacher_pool import TeacherPool, load_teacher_runs, shared_env_config
-from bidexhd.cli.train_student import parse_widths
+from bidexhd.cli.net_widths import parse_net
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.student_observations import StudentObservations
 from bidexhd.tasks.taskset import TaskSet
+from bidexhd.utils.overrides import parse_override
 
 
 def student_config(args: argparse.Namespace, num_points: int) -> StudentConfig:
@@ -53,7 +53,7 @@ def student_config(args: argparse.Namespace, num_points: int) -> StudentConfig:
     return StudentConfig(category=args.category, teachers=tuple(args.teachers), taskset=args.taskset,
                          k_future=args.k_future, num_points=num_points, num_envs=args.num_envs,
                          iterations=args.warmup + args.iterations, checkpoint_interval=0,
-                         hidden_sizes=parse_widths(args.net), nthread=args.nthread,
+                         hidden_sizes=parse_net(args.net), nthread=args.nthread,
                          torch_threads=args.torch_threads, **overrides)
 
 
