@@ -11,6 +11,7 @@ import torch
 
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.env_config import EnvConfig
+from bidexhd.sim.reward import TERM_KEYS, RewardScales
 from bidexhd.tasks.taskset import TaskSet
 from factories import knife_taskset_file
 
@@ -52,6 +53,7 @@ def assert_same_rollout(config: EnvConfig, num_envs: int = 5, steps: int = 150) 
             for term, values in reference[4]["reward_terms"].items():
                 torch.testing.assert_close(fused[4]["reward_terms"][term][side], values[side], atol=2e-4, rtol=1e-4)
         assert fused[4].keys() == reference[4].keys()
+        assert tuple(fused[4]["reward_terms"]) == tuple(reference[4]["reward_terms"]) == TERM_KEYS
         if "episode" in reference[4]:
             for key, value in reference[4]["episode"].items():
                 torch.testing.assert_close(fused[4]["episode"][key], value)
@@ -105,7 +107,8 @@ def test_the_fused_step_matches_the_torch_step_through_stages_metrics_and_resets
 
 @pytest.mark.parametrize("changes", [
     {"use_stage1": False, "free_steps": 7}, {"use_grasp_centre": False}, {"use_bonus": False},
-    {"gate": "or", "lambda_w": 0.3}, {"quat_distance": "cosine", "align_in_stage2": False}])
+    {"gate": "or", "lambda_w": 0.3}, {"quat_distance": "cosine", "align_in_stage2": False},
+    {"scales": RewardScales(appro=2.0, lift=0.0, bonus=3.0, track=0.5)}])
 def test_the_fused_step_follows_every_reward_switch(changes):
     assert_same_rollout(loose_config(**changes), num_envs=3, steps=60)
 

@@ -5,7 +5,7 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from bidexhd.sim.reward import RewardConfig, quat_angle, side_reward
+from bidexhd.sim.reward import RewardConfig, RewardScales, quat_angle, side_reward
 
 DEVICES = ["cpu", pytest.param("cuda", marks=pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA"))]
 Q90Z = (math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4))  # 90° about z, w-x-y-z
@@ -61,7 +61,7 @@ def test_lift_position_part_is_clipped_at_zero_but_the_quaternion_penalty_stays(
 
 
 def test_weights_enter_linearly():
-    config = RewardConfig(w_r=1.0, w_t=10.0, w_1=2.0, w_2=3.0, w_3=4.0, w_4=5.0, w_q=0.0)
+    config = RewardConfig(w_r=1.0, w_t=10.0, w_q=0.0, scales=RewardScales(appro=2.0, lift=3.0, bonus=4.0, track=5.0))
     out = side_reward(config, **scene())
     r_appro, r_lift, r_bonus, r_track = -0.1 - 1.0 * 0.3, 0.75, 1 / 1.05, math.exp(-10.0 * 0.1)
     assert value(out, "r_appro") == pytest.approx(r_appro)

@@ -11,10 +11,11 @@ import pytest
 from bidexhd.algorithms.rollout import Recording, record_rollout
 from bidexhd.algorithms.rollout_policy import baseline_policy
 from bidexhd.cli.main import main
+from bidexhd.sim.reward import TERM_KEYS
 from bidexhd.tasks.taskset import TaskSet
 from test_train_teacher import tiny_taskset_file
 
-REWARD_TERMS = ["r_align", "r_appro", "r_bonus", "r_lift", "r_total", "r_track"]
+REWARD_TERMS = sorted(TERM_KEYS)
 
 
 @functools.cache

@@ -27,6 +27,7 @@ import torch
 
 from bidexhd.algorithms.rollout_policy import RolloutPolicy
 from bidexhd.sim.env import BimanualEnv
+from bidexhd.sim.reward import TERM_KEYS
 from bidexhd.sim.scene import SceneConfig
 from bidexhd.sim.task_tensors import SIDE_OBJECT, SIDES
 from bidexhd.tasks.taskset import Task, TaskSet
@@ -112,8 +113,7 @@ def _run(env: BimanualEnv, policy, task: Task, max_steps: int,
     lengths = np.zeros(n, dtype=np.int64)  # 0: still running
     metrics: list[dict[str, float] | None] = [None] * n
     obs, _ = env.reset(seed=seed)
-    zero_terms = {k: {s: torch.zeros(n) for s in SIDES} for k in ("r_appro", "r_lift", "r_bonus", "r_align",
-                                                                  "r_track", "r_total")}
+    zero_terms = {k: {s: torch.zeros(n) for s in SIDES} for k in TERM_KEYS}
     frames = [_frame(env, task, zero_terms)]
     for step in range(1, max_steps + 1):
         with torch.no_grad():

@@ -57,7 +57,7 @@ class FusedPostStep:
         refreshed (the rest is then not meaningful)."""
         rows, size, n = self._shapes
         out = kernel.Outputs(np.empty((rows, kernel.QUANTITY_SIZE), np.float32), np.empty((rows, size), np.float32),
-                             np.zeros((2, len(kernel.TERMS), n), np.float32), np.zeros((n, 1), np.bool_),
+                             np.zeros((2, len(kernel.TERM_KEYS), n), np.float32), np.zeros((n, 1), np.bool_),
                              np.zeros((n, 1), np.bool_))
         env = self.env
         done = kernel.post_step(advance, env.physics.state, env.physics.sensordata, self.params, self.layout,
@@ -66,7 +66,7 @@ class FusedPostStep:
                                 self._episode_limit, self.reference)
         self.observations, self._quantities = torch.from_numpy(out.observations), out.quantities
         left, right = (side.unbind(0) for side in torch.from_numpy(out.terms))  # one call makes all six views
-        by_side = {name: {"left": a, "right": b} for name, a, b in zip(kernel.TERMS, left, right, strict=True)}
+        by_side = {name: {"left": a, "right": b} for name, a, b in zip(kernel.TERM_KEYS, left, right, strict=True)}
         return by_side, torch.from_numpy(out.terminated), torch.from_numpy(out.truncated), done > 0
 
     def current_observations(self) -> Tensor:

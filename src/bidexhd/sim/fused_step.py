@@ -5,22 +5,30 @@ step on the state read, the two-stage reward, the stage machine, r1/r2 and the o
 batch size, against ~2.6 ms of physics for 16 worlds (BENCHMARKS.md). This module does the same work in one
 numba-compiled pass over the envs, writing into numpy arrays that torch views without copying.
 
-The torch code (`reward.side_reward`, `StageTracker`, `EpisodeMetrics`, `observations.side_observation`) stays
-the definition: it runs on the Warp backend and with `EnvConfig.fused_cpu_step=False`, and
-tests/test_fused_step.py asserts that both give the same observations, rewards, stages, terminations and
-metrics, step by step, on real tasks and on every ablation switch. Change one, change the other.
+The reward terms and their weights are not repeated here: `reward.TERMS` holds each term's value function, mask and
+group, and this module compiles those same functions with scalar primitives (`_scalar_term`) and loops over them by
+index; the reward's parameters are `reward.kernel_params`, generated from RewardConfig's fields. The distances the
+terms read (`reward.RewardInputs`), the stage machine, r1/r2 and the observations are computed here again as scalar
+loops: the torch code (`reward.side_reward`, `StageTracker`, `EpisodeMetrics`, `observations.side_observation`)
+stays their definition (it runs on the Warp backend and with `EnvConfig.fused_cpu_step=False`), and
+tests/test_fused_step.py asserts that both give the same observations, rewards, stages, terminations and metrics,
+step by step, on real tasks and on every ablation switch.
 
 Rows follow the env's stacking: row i is env i's left hand, row N + i its right hand.
 """
 
 from __future__ import annotations
 
+import hashlib
 import math
+import types
+from pathlib import Path
 from typing import NamedTuple
 
 import numba
 import numpy as np
 
+from bidexhd.sim import leap_constants, observation_layout, reward
 from bidexhd.sim.observation_layout import (
     FIXED_BLOCKS,
     JOINTS,
@@ -32,9 +40,11 @@ from bidexhd.sim.observation_layout import (
     TARGET_SIZE,
     size,
 )
+from bidexhd.sim.reward import CHOICES, TERM_KEYS, TERMS, KernelParams, RewardInputs
 
-# Every offset below comes from observation_layout. numba compiles them in as constants and its cache keys on this
-# file only: after changing the layout, clear src/bidexhd/sim/__pycache__/fused_step*.nb* (or touch this file).
+# Every offset below comes from observation_layout and every reward term from reward.TERMS. numba compiles them in
+# as constants and its cache keys on this file only: `_drop_stale_cache` (end of the file) empties it when one of
+# those modules changes.
 SENSORS = size(SENSOR_BLOCKS)
 # offsets inside a side's sensor block (the tips follow each other)
 PALM, TIPS = SENSOR_OFFSETS["palm_pos"], SENSOR_OFFSETS["tip0_pos"]
@@ -47,28 +57,18 @@ assert size(FIXED_BLOCKS) == CENTRE_START, "observation_layout.FIXED_BLOCKS no l
 # offsets inside the targets block
 T_PALM, T_TIPS = TARGET_OFFSETS["centre_minus_palm"], TARGET_OFFSETS["centre_minus_tips"]
 T_REFERENCE, T_STAGE2 = TARGET_OFFSETS["reference_minus_object"], TARGET_OFFSETS["stage2"]
-TERMS = ("r_appro", "r_lift", "r_bonus", "r_align", "r_track", "r_total")
+# the output rows of the reward: every term of reward.TERMS, then r_align and r_total
+NUM_TERMS = len(TERMS)
+ALIGN_ROW, TOTAL_ROW = TERM_KEYS.index("r_align"), TERM_KEYS.index("r_total")
+IN_ALIGN = tuple(t.group == "align" for t in TERMS)
+GATE_AND = CHOICES["gate"].index("and")
+QUAT_COSINE = CHOICES["quat_distance"].index("cosine")
 
 
 class StepParams(NamedTuple):
     """Scalars of the reward, stage machine and termination (`params_from_config` builds them)."""
 
-    w_r: float
-    w_t: float
-    w_1: float
-    w_2: float
-    w_3: float
-    w_4: float
-    w_q: float
-    lambda_w: float
-    lambda_ft: float
-    eps_succ: float
-    min_lift_distance: float
-    gate_and: bool
-    quat_cosine: bool
-    use_stage1: bool
-    use_bonus: bool
-    align_in_stage2: bool
+    reward: KernelParams  # RewardConfig's fields, generated (reward.kernel_params)
     u: int
     free_steps: int  # -1: stage 1 ends on the ε_succ hold, not after a fixed number of steps
     velocity_scale: float
@@ -140,13 +140,55 @@ class Outputs(NamedTuple):
 
     quantities: np.ndarray  # (2N, QUANTITY_SIZE) float32
     observations: np.ndarray  # (2N, observation size) float32
-    terms: np.ndarray  # (2, len(TERMS), N) float32: side, term, env
+    terms: np.ndarray  # (2, len(TERM_KEYS), N) float32: side, term, env
     terminated: np.ndarray  # (N, 1) bool: the tracked segment is finished, an object is lost or the physics blew up
     truncated: np.ndarray  # (N, 1) bool: the episode ran out of time
 
 
 ABSOLUTE, DELTA, RESIDUAL = 0, 1, 2
 ACTION_MODES = {"absolute": ABSOLUTE, "delta": DELTA, "residual": RESIDUAL}
+
+
+@numba.njit(cache=True, inline="always")
+def _maximum(x, y):
+    return max(x, y)
+
+
+@numba.njit(cache=True, inline="always")
+def _minimum(x, y):
+    return min(x, y)
+
+
+@numba.njit(cache=True, inline="always")
+def _exp(x):
+    return math.exp(x)
+
+
+@numba.njit(cache=True, inline="always")
+def _where(condition, x, y):
+    return x if condition else y
+
+
+SCALAR_PRIMITIVES = {"maximum": _maximum, "minimum": _minimum, "exp": _exp, "where": _where}
+"""The scalar bindings of reward.py's primitives (its torch ones work on batches)."""
+
+
+def _scalar_term(value):
+    """A TERMS value function compiled for one row: the same code, reward.py's primitives bound to scalar ones."""
+    namespace = {**value.__globals__, **SCALAR_PRIMITIVES}
+    return numba.njit(inline="always")(types.FunctionType(value.__code__, namespace, value.__name__))
+
+
+def _compile_term_values():
+    """(RewardInputs, KernelParams) -> every term's paid value in TERMS order, one compiled function. Generated:
+    numba loops over a tuple of values by index, not over a tuple of functions."""
+    namespace = {f"value{k}": _scalar_term(term.value) for k, term in enumerate(TERMS)}
+    values = ", ".join(f"value{k}(f, c) if f.{term.paid} else 0.0" for k, term in enumerate(TERMS))
+    exec(f"def term_values(f, c):\n    return ({values},)\n", namespace)
+    return numba.njit(inline="always")(namespace["term_values"])
+
+
+_term_values = _compile_term_values()
 
 
 @numba.njit(cache=True)
@@ -213,35 +255,41 @@ def _quat_angle(qa, qb) -> float:
 
 @numba.njit(cache=True)
 def _reward_row(p, q, row, task, d_ref, stage2, index, terms):
-    """The reward terms of one row (reward.side_reward), whose object is d_ref from its reference."""
-    s = SENSOR_START
+    """The reward terms of one row (reward.side_reward), whose object is d_ref from its reference: the inputs here,
+    the terms and their weights from reward.TERMS."""
+    r, s = p.reward, SENSOR_START
     cx, cy, cz = q[row, CENTRE_START], q[row, CENTRE_START + 1], q[row, CENTRE_START + 2]
     d_wrist = _distance(q[row, s + PALM], q[row, s + PALM + 1], q[row, s + PALM + 2], cx, cy, cz)
     d_tips = 0.0
     for t in range(NUM_TIPS):
         b = s + TIPS + 3 * t
         d_tips += _distance(q[row, b], q[row, b + 1], q[row, b + 2], cx, cy, cz)
-    near_wrist, near_tips = d_wrist <= p.lambda_w, d_tips <= p.lambda_ft
-    gate = (near_wrist and near_tips) if p.gate_and else (near_wrist or near_tips)
+    near_wrist, near_tips = d_wrist <= r.lambda_w, d_tips <= r.lambda_ft
+    gate = (near_wrist and near_tips) if r.gate == GATE_AND else (near_wrist or near_tips)
     ox, oy, oz = q[row, s + OBJ_POS], q[row, s + OBJ_POS + 1], q[row, s + OBJ_POS + 2]
     ref = task.reference_pos[row]
     init = task.initial_pos[row]
     d_init = _distance(init[0], init[1], init[2], ref[0], ref[1], ref[2])
     angle = _quat_angle(q[row, s + OBJ_QUAT : s + OBJ_QUAT + 4], task.reference_quat[row])
-    d_quat = 1.0 - math.cos(angle) if p.quat_cosine else angle
+    d_quat = 1.0 - math.cos(angle) if r.quat_distance == QUAT_COSINE else angle
     target = task.track_pos[row, index]
     d_track = _distance(ox, oy, oz, target[0], target[1], target[2])
-    paid = (p.align_in_stage2 or not stage2) and p.use_stage1
-    r_appro = (-d_wrist - p.w_r * d_tips) if paid else 0.0
-    r_pos = max(1.0 - d_ref / max(d_init, p.min_lift_distance), 0.0)
-    r_lift = (r_pos - p.w_q * d_quat) if (gate and paid) else 0.0
-    r_bonus = 1.0 / (1.0 + d_ref) if (d_ref <= p.eps_succ and paid and p.use_bonus) else 0.0
-    r_align = p.w_1 * r_appro + p.w_2 * r_lift + p.w_3 * r_bonus
-    r_track = math.exp(-p.w_t * d_track) if stage2 else 0.0
+    paid = (r.align_in_stage2 or not stage2) and r.use_stage1
+    inputs = RewardInputs(d_wrist, d_tips, d_ref, d_init, d_quat, d_track, paid, gate and paid,
+                          d_ref <= r.eps_succ and paid and r.use_bonus, stage2)
+    values = _term_values(inputs, r)
     side, env = divmod(row, terms.shape[2])
-    t = terms[side]
-    t[0, env], t[1, env], t[2, env] = r_appro, r_lift, r_bonus
-    t[3, env], t[4, env], t[5, env] = r_align, r_track, r_align + p.w_4 * r_track
+    align, track = 0.0, 0.0
+    for k in range(NUM_TERMS):
+        terms[side, k, env] = values[k]
+        if r.scales[k] == 0.0:
+            continue
+        if IN_ALIGN[k]:
+            align += r.scales[k] * values[k]
+        else:
+            track += r.scales[k] * values[k]
+    terms[side, ALIGN_ROW, env] = align
+    terms[side, TOTAL_ROW, env] = align + track
 
 
 @numba.njit(cache=True)
@@ -329,7 +377,7 @@ def post_step(advance, state, sensors, p, lay, task, st, me, prev_action, out, b
                                     ref[0], ref[1], ref[2])
         if advance:  # StageTracker.update
             st.step[env] += 1
-            both = d_ref[0] <= p.eps_succ and d_ref[1] <= p.eps_succ
+            both = d_ref[0] <= p.reward.eps_succ and d_ref[1] <= p.reward.eps_succ
             st.consecutive[env] = st.consecutive[env] + 1 if both else 0
             reached = st.consecutive[env] >= p.u if p.free_steps < 0 else st.step[env] >= p.free_steps
             if reached and not st.stage2[env]:
@@ -389,13 +437,31 @@ def params_from_config(config, table_height: float, workspace_centre: tuple[floa
     """StepParams of an EnvConfig (its RewardConfig, u, free steps, termination and observation options)."""
     r = config.reward
     return StepParams(
-        w_r=float(r.w_r), w_t=float(r.w_t), w_1=float(r.w_1), w_2=float(r.w_2), w_3=float(r.w_3),
-        w_4=float(r.w_4), w_q=float(r.w_q), lambda_w=float(r.lambda_w), lambda_ft=float(r.lambda_ft),
-        eps_succ=float(r.eps_succ), min_lift_distance=float(r.min_lift_distance), gate_and=r.gate == "and",
-        quat_cosine=r.quat_distance == "cosine", use_stage1=bool(r.use_stage1), use_bonus=bool(r.use_bonus),
-        align_in_stage2=bool(r.align_in_stage2), u=int(config.u),
-        free_steps=-1 if r.use_stage1 else int(r.free_steps), velocity_scale=float(config.velocity_scale),
-        table_height=float(table_height), fall_depth=float(config.fall_depth),
-        max_object_distance=float(config.max_object_distance), workspace_x=float(workspace_centre[0]),
-        workspace_y=float(workspace_centre[1]), include_targets=bool(config.include_targets),
-        residual=config.action_mode == "residual")
+        reward=reward.kernel_params(r), u=int(config.u), free_steps=-1 if r.use_stage1 else int(r.free_steps),
+        velocity_scale=float(config.velocity_scale), table_height=float(table_height),
+        fall_depth=float(config.fall_depth), max_object_distance=float(config.max_object_distance),
+        workspace_x=float(workspace_centre[0]), workspace_y=float(workspace_centre[1]),
+        include_targets=bool(config.include_targets), residual=config.action_mode == "residual")
+
+
+def _drop_stale_cache() -> None:
+    """numba keys its cache on this file's time stamp, but the kernels compile in the reward terms and the layout of
+    other modules: empty the cache when their sources change (a stamp file beside numba's index)."""
+    sources = (Path(__file__), *(Path(m.__file__) for m in (reward, observation_layout, leap_constants)))
+    digest = hashlib.sha256(b"".join(path.read_bytes() for path in sources)).hexdigest()
+    dispatchers = [v for v in globals().values() if isinstance(v, numba.core.registry.CPUDispatcher)
+                   and getattr(v, "_cache", None) is not None and hasattr(v._cache, "_cache_path")]
+    if not dispatchers:
+        return
+    stamp = Path(dispatchers[0]._cache._cache_path) / "fused_step.sources"
+    try:
+        if stamp.exists() and stamp.read_text() == digest:
+            return
+        for dispatcher in dispatchers:
+            dispatcher._cache.flush()
+        stamp.write_text(digest)
+    except OSError:  # a read-only cache: numba then compiles without it
+        pass
+
+
+_drop_stale_cache()

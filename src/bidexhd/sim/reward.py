@@ -17,33 +17,55 @@ switch r_lift and r_bonus still pull the object towards the *first* reference po
 pulls it along the trajectory. That is the default; `align_in_stage2=False` pays r_align in stage 1
 only (closer to the public code, where the tracking term replaces the lift term).
 
+
+r_align = Σ scale · r over the stage-1 terms, r_total = r_align + Σ scale · r over the tracking terms; the scales
+are `RewardConfig.scales` (paper: w_1 appro, w_2 lift, w_3 bonus, w_4 track).
+
+The terms are defined once, in `TERMS` below: a name, a value function of the `RewardInputs` (distances and
+masks) and the config, the mask that pays it and its group. `side_reward` evaluates them on torch tensors (the
+Warp backend and `fused_cpu_step=False`); the fused CPU kernel (`fused_step`) compiles the *same functions* with
+numba, the primitives `maximum`, `exp` and `where` rebound to scalar ones, and loops over them by index, its
+parameters generated from RewardConfig's fields (`kernel_params`). Adding a term: a value function, its `TERMS`
+entry and its `RewardScales` field (any parameter it needs is a RewardConfig field), all in this file; the env's
+`info["reward_terms"]` and the training log take the names from `TERM_KEYS`.
+
 The r_* entries of the result are the terms as paid after ablations (a switched-off term is zero);
 the d_* entries and the boolean masks are diagnostics computed regardless.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-from typing import Literal
+import collections
+from collections.abc import Callable
+from dataclasses import dataclass, field, fields
+from typing import Literal, NamedTuple, get_args, get_type_hints
 
 import torch
 from torch import Tensor
 
 
 @dataclass(kw_only=True)
+class RewardScales:
+    """The weight of each named term in r_total, one field per `TERMS` entry, in its order."""
+
+    appro: float = 0.5
+    """r_appro in r_align: w_1 (paper Table 3)."""
+    lift: float = 1.0
+    """r_lift in r_align: w_2 (paper Table 3)."""
+    bonus: float = 1.0
+    """r_bonus in r_align: w_3 (paper Table 3)."""
+    track: float = 1.0
+    """r_track in r_total: w_4 (paper Table 3)."""
+
+
+@dataclass(kw_only=True)
 class RewardConfig:
+    scales: RewardScales = field(default_factory=RewardScales)
+    """Weight of each named term (`--env reward.scales.lift=2`)."""
     w_r: float = 2.0
     """Weight of the fingertip distance sum in r_appro (paper Table 3)."""
     w_t: float = 15.0
     """Sharpness of the tracking exponential, per metre (paper Table 3)."""
-    w_1: float = 0.5
-    """Weight of r_appro in r_align (paper Table 3)."""
-    w_2: float = 1.0
-    """Weight of r_lift in r_align (paper Table 3)."""
-    w_3: float = 1.0
-    """Weight of r_bonus in r_align (paper Table 3)."""
-    w_4: float = 1.0
-    """Weight of r_track in r_total (paper Table 3)."""
     w_q: float = 0.1
     """Weight of r_quat (per radian) in r_lift. Not given in the paper. The public code adds 0.2·cos(Δθ),
     whose mean slope over [0, π] is 0.4/π ≈ 0.13 per rad; 0.1 keeps that strength and bounds the worst
@@ -65,7 +87,7 @@ class RewardConfig:
     """Lower bound (m) on ‖x_0 − x̂_0‖ in r_pos: avoids 0/0 when the object starts at its reference and
     keeps r_pos a ramp (1 at the reference, 0 one bound away) instead of a step there."""
     use_stage1: bool = True
-    """False = the "w/o stage-1" ablation: no r_align at all, only w_4 r_track; the stage machine then
+    """False = the "w/o stage-1" ablation: no r_align at all, only the tracking terms; the stage machine then
     switches to stage 2 after `free_steps` steps (pass it to StageTracker)."""
     free_steps: int = 100
     """Free-exploration steps before tracking starts in the w/o stage-1 ablation (not given in the paper;
@@ -90,6 +112,98 @@ def quat_angle(q1: Tensor, q2: Tensor) -> Tensor:
     w = (q1 * q2).sum(-1)
     v = w1 * v2 - w2 * v1 - torch.linalg.cross(v1, v2, dim=-1)
     return 2 * torch.atan2(torch.linalg.vector_norm(v, dim=-1), w.abs())
+
+
+class RewardInputs(NamedTuple):
+    """What the terms are computed from, per row: (N,) tensors in `side_reward`, scalars in the fused kernel."""
+
+    d_wrist: Tensor
+    """‖x_w − g‖: wrist (palm site) to the grasp centre."""
+    d_tips: Tensor
+    """Σ_tips ‖x_ft − g‖."""
+    d_ref: Tensor
+    """‖x − x̂_0‖: object to its first reference position."""
+    d_init: Tensor
+    """‖x_0 − x̂_0‖: the object's initial position to its first reference position."""
+    d_quat: Tensor
+    """D_quat(q, q̂_0)."""
+    d_track: Tensor
+    """‖x − x̂_i‖: object to its current tracking target."""
+    stage1: Tensor
+    """Mask: r_align is paid (stage 1, or stage 2 with align_in_stage2; never in the w/o stage-1 ablation)."""
+    lift: Tensor
+    """Mask: stage1 and the grasp gate holds."""
+    bonus: Tensor
+    """Mask: stage1, within ε_succ of x̂_0 and the bonus not ablated."""
+    stage2: Tensor
+    """Mask: the env is tracking."""
+
+
+# Primitives of the value functions. These are the torch bindings; fused_step compiles the same functions with
+# scalar ones (max, min, math.exp, a conditional), so a value function uses only arithmetic, comparisons and these.
+def maximum(x, y):
+    """Elementwise max(x, y) with y a number."""
+    return x.clamp_min(y)
+
+
+def minimum(x, y):
+    """Elementwise min(x, y) with y a number."""
+    return x.clamp_max(y)
+
+
+def exp(x):
+    return torch.exp(x)
+
+
+def where(condition, x, y):
+    """x where condition holds, else y (numbers)."""
+    return torch.where(condition, x, y)
+
+
+def _appro(f: RewardInputs, c: RewardConfig):
+    return -f.d_wrist - c.w_r * f.d_tips
+
+
+def _lift(f: RewardInputs, c: RewardConfig):
+    r_pos = maximum(1 - f.d_ref / maximum(f.d_init, c.min_lift_distance), 0.0)
+    return r_pos - c.w_q * f.d_quat
+
+
+def _bonus(f: RewardInputs, c: RewardConfig):
+    return 1 / (1 + f.d_ref)
+
+
+def _track(f: RewardInputs, c: RewardConfig):
+    return exp(-c.w_t * f.d_track)
+
+
+class Term(NamedTuple):
+    name: str
+    """r_<name> in the results and in info["reward_terms"]; its weight is RewardScales.<name>."""
+    value: Callable
+    """(RewardInputs, config) -> the term's value before its mask."""
+    paid: str
+    """The RewardInputs mask under which it is paid (zero elsewhere)."""
+    group: Literal["align", "track"]
+    """Summed into r_align (stage-1 alignment) or added to it in r_total (tracking)."""
+
+
+TERMS = (
+    Term("appro", _appro, "stage1", "align"),
+    Term("lift", _lift, "lift", "align"),
+    Term("bonus", _bonus, "bonus", "align"),
+    Term("track", _track, "stage2", "track"),
+)
+"""Every reward term, in the order the scales, the results and the fused kernel's output rows follow."""
+TERM_KEYS = (*(f"r_{t.name}" for t in TERMS), "r_align", "r_total")
+"""The keys of side_reward's terms, of the env's info["reward_terms"] and of the training log."""
+assert tuple(f.name for f in fields(RewardScales)) == tuple(t.name for t in TERMS), "RewardScales must follow TERMS"
+assert all(t.paid in RewardInputs._fields for t in TERMS)
+
+
+def scale_values(config: RewardConfig) -> tuple[float, ...]:
+    """The terms' weights in TERMS order."""
+    return tuple(float(getattr(config.scales, t.name)) for t in TERMS)
 
 
 def side_reward(config: RewardConfig, *, wrist_pos: Tensor, fingertip_pos: Tensor, grasp_centre: Tensor,
@@ -125,16 +239,43 @@ def side_reward(config: RewardConfig, *, wrist_pos: Tensor, fingertip_pos: Tenso
     stage2 = stage2.to(torch.bool)
     paid = ~stage2 if not c.align_in_stage2 else torch.ones_like(stage2)
     paid = paid & c.use_stage1
-
-    r_appro = (-d_wrist - c.w_r * d_tips) * paid
-    r_pos = (1 - d_ref / d_init.clamp_min(c.min_lift_distance)).clamp_min(0)
-    r_lift = (r_pos - c.w_q * d_quat) * (gate & paid)
-    r_bonus = 1 / (1 + d_ref) * (within_succ & paid & c.use_bonus)
-    r_align = c.w_1 * r_appro + c.w_2 * r_lift + c.w_3 * r_bonus
-    r_track = torch.exp(-c.w_t * d_track) * stage2
+    inputs = RewardInputs(d_wrist=d_wrist, d_tips=d_tips, d_ref=d_ref, d_init=d_init, d_quat=d_quat, d_track=d_track,
+                          stage1=paid, lift=gate & paid, bonus=within_succ & paid & c.use_bonus, stage2=stage2)
+    out, align, track = {}, torch.zeros_like(d_ref), torch.zeros_like(d_ref)
+    for term, scale in zip(TERMS, scale_values(c), strict=True):
+        value = term.value(inputs, c) * getattr(inputs, term.paid)
+        out[f"r_{term.name}"] = value
+        if scale == 0:
+            continue
+        if term.group == "align":
+            align = align + scale * value
+        else:
+            track = track + scale * value
     return {
-        "r_appro": r_appro, "r_lift": r_lift, "r_bonus": r_bonus, "r_align": r_align, "r_track": r_track,
-        "r_total": r_align + c.w_4 * r_track,
+        **out, "r_align": align, "r_total": align + track,
         "d_wrist": d_wrist, "d_tips": d_tips, "d_ref": d_ref, "d_init": d_init, "d_quat": d_quat,
         "d_track": d_track, "gate": gate, "within_succ": within_succ,
     }
+
+
+CHOICES = {name: get_args(hint) for name, hint in get_type_hints(RewardConfig).items() if get_args(hint)}
+"""RewardConfig's Literal fields and their values; the fused kernel sees a choice as its index here."""
+KernelParams = collections.namedtuple("KernelParams", [f.name for f in fields(RewardConfig)], module=__name__)
+"""RewardConfig as numba reads it (generated from its fields: a new field reaches the kernel by itself)."""
+
+
+def kernel_params(config: RewardConfig) -> KernelParams:
+    """RewardConfig's values for the fused kernel: numbers as floats, counts as ints, switches as bools, a choice
+    as its index in CHOICES, the scales as a tuple in TERMS order."""
+    values = {}
+    for f in fields(config):
+        value = getattr(config, f.name)
+        if f.name == "scales":
+            values[f.name] = scale_values(config)
+        elif f.name in CHOICES:
+            values[f.name] = CHOICES[f.name].index(value)
+        elif isinstance(value, bool | int):
+            values[f.name] = value
+        else:
+            values[f.name] = float(value)
+    return KernelParams(**values)
