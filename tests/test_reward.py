@@ -213,3 +213,20 @@ def test_batched_shapes_devices_and_independence(device):
     for i in range(n):  # every env is scored on its own rows only
         single = side_reward(RewardConfig(gate="or"), **{k: v[i:i + 1] for k, v in inputs.items()})
         torch.testing.assert_close(single["r_total"], out["r_total"][i:i + 1])
+
+
+def test_the_contact_term_pays_a_palm_at_the_grasp_centre_with_its_own_weight():
+    """r_contact (one TERMS entry and its scale): 1 while the palm is within contact_distance of the grasp centre,
+    paid like r_align; weight 0 by default, so the default total does not change."""
+    from bidexhd.sim.env_config import EnvConfig, apply_overrides
+
+    default = side_reward(RewardConfig(), **scene())  # the wrist is 0.1 m from the centre
+    near = RewardConfig(contact_distance=0.125)
+    assert value(default, "r_contact") == 0.0 and value(side_reward(near, **scene()), "r_contact") == 1.0
+    assert value(side_reward(near, **scene()), "r_total") == value(default, "r_total")  # weight 0
+    weighted = apply_overrides(EnvConfig(), {"reward.scales.contact": "2", "reward.contact_distance": "0.125"}).reward
+    out = side_reward(weighted, **scene())
+    assert value(out, "r_align") == pytest.approx(value(default, "r_align") + 2.0)
+    assert value(out, "r_total") == pytest.approx(value(default, "r_total") + 2.0)
+    weighted.use_stage1 = False
+    assert value(side_reward(weighted, **scene()), "r_contact") == 0.0  # a stage-1 term

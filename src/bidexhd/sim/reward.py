@@ -17,6 +17,7 @@ switch r_lift and r_bonus still pull the object towards the *first* reference po
 pulls it along the trajectory. That is the default; `align_in_stage2=False` pays r_align in stage 1
 only (closer to the public code, where the tracking term replaces the lift term).
 
+- r_contact = 1(‖x_w − g‖ ≤ contact_distance): the palm is at the grasp centre (weight 0 by default; ours)
 
 r_align = Σ scale · r over the stage-1 terms, r_total = r_align + Σ scale · r over the tracking terms; the scales
 are `RewardConfig.scales` (paper: w_1 appro, w_2 lift, w_3 bonus, w_4 track).
@@ -54,6 +55,8 @@ class RewardScales:
     """r_lift in r_align: w_2 (paper Table 3)."""
     bonus: float = 1.0
     """r_bonus in r_align: w_3 (paper Table 3)."""
+    contact: float = 0.0
+    """r_contact in r_align (ours, not in the paper): off by default."""
     track: float = 1.0
     """r_track in r_total: w_4 (paper Table 3)."""
 
@@ -99,6 +102,8 @@ class RewardConfig:
     """False = the "w/o bonus" ablation: r_bonus is zero (the stage switch still uses the ε_succ test)."""
     align_in_stage2: bool = True
     """Keep paying r_align in stage 2 (paper). False pays it only before the switch."""
+    contact_distance: float = 0.05
+    """r_contact is paid while the palm (wrist site) is within this distance (m) of the grasp centre."""
 
 
 def quat_angle(q1: Tensor, q2: Tensor) -> Tensor:
@@ -173,6 +178,10 @@ def _bonus(f: RewardInputs, c: RewardConfig):
     return 1 / (1 + f.d_ref)
 
 
+def _contact(f: RewardInputs, c: RewardConfig):
+    return where(f.d_wrist <= c.contact_distance, 1.0, 0.0)
+
+
 def _track(f: RewardInputs, c: RewardConfig):
     return exp(-c.w_t * f.d_track)
 
@@ -192,6 +201,7 @@ TERMS = (
     Term("appro", _appro, "stage1", "align"),
     Term("lift", _lift, "lift", "align"),
     Term("bonus", _bonus, "bonus", "align"),
+    Term("contact", _contact, "stage1", "align"),
     Term("track", _track, "stage2", "track"),
 )
 """Every reward term, in the order the scales, the results and the fused kernel's output rows follow."""
