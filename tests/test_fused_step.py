@@ -117,3 +117,19 @@ def test_the_fused_step_follows_every_reward_switch(changes):
 def test_the_fused_step_without_targets_in_the_observation():
     config = dataclasses.replace(loose_config(), include_targets=False)
     assert_same_rollout(config, num_envs=2, steps=30)
+
+
+def test_the_kernels_state_views_share_the_trackers_storage():
+    """The fused step advances StageTracker and EpisodeMetrics through their public numpy views, in place: writes
+    reach the tensors, and resets keep the storage the views point to."""
+    from bidexhd.sim.metrics import EpisodeMetrics
+    from bidexhd.sim.stages import StageTracker
+
+    stages, metrics = StageTracker(3), EpisodeMetrics(3, thresholds=(0.05, 0.1))
+    views = {**stages.numpy_views(), **{f"m.{k}": v for k, v in metrics.numpy_views().items()}}
+    views["step"][1], views["stage2"][2], views["m.hits"][1, 0] = 5, True, 4
+    assert stages.step.tolist() == [0, 5, 0] and stages.stage2.tolist() == [False, False, True]
+    assert metrics.hits[1].tolist() == [4, 0, 0] and views["m.eps"].tolist() == pytest.approx([0.05, 0.1])
+    stages.reset(torch.tensor([1, 2]))
+    metrics.finish(torch.tensor([0]))
+    assert views["step"].tolist() == [0, 0, 0] and not views["stage2"].any() and views["m.hits"].sum() == 0

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
-from typing import ClassVar
+from typing import ClassVar, NamedTuple
 
 import numpy as np
 import torch
@@ -46,6 +46,16 @@ from bidexhd.tasks.taskset import Task, TaskSet
 from bidexhd.utils.config_checks import require_count
 
 ACTION_SIZE = JOINTS
+
+
+class ReadColumns(NamedTuple):
+    """`BimanualEnv.read_columns`: numpy int64 columns, left hand's then the right's, and float32 joint ranges."""
+
+    qpos: np.ndarray  # (44,) joint positions in qpos
+    dof: np.ndarray  # (44,) joint velocities in qvel
+    sensor: np.ndarray  # (2 × sensor size,) the SENSOR_BLOCKS values in sensordata
+    low: np.ndarray  # (44,) lower end of each joint's control range
+    span: np.ndarray  # (44,) its width
 
 
 class BimanualEnv:
@@ -223,6 +233,17 @@ class BimanualEnv:
         if scales != self._assist_scales:
             self.physics.scale_physics(*scales)
             self._assist_scales = scales
+
+    @property
+    def workspace_centre(self) -> tuple[float, float]:
+        """(x, y) of the workspace centre, from which an object's distance ends an episode (`max_object_distance`)."""
+        return tuple(self._workspace_centre.tolist())
+
+    def read_columns(self) -> ReadColumns:
+        """Where both sides' joints and sensors are in the physics' qpos, qvel and sensordata, and the joint ranges
+        (the fused CPU step reads the state with them)."""
+        return ReadColumns(qpos=self._qpos_index.cpu().numpy(), dof=self._dof_index.cpu().numpy(),
+                           sensor=self._sensor_index.cpu().numpy(), low=self._low_np, span=self._span_np)
 
     def state(self) -> Tensor:
         """Both sides' observations side by side (the centralised critic's input for MAPPO)."""

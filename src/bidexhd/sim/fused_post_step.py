@@ -1,9 +1,9 @@
 """`FusedPostStep`: the torch face of `fused_step.post_step` for a CPU `BimanualEnv`.
 
-It gathers the kernel's constant inputs once, views the env's stage and metric tensors as numpy arrays (the
-kernel updates them in place, so they must keep their storage: StageTracker.reset, EpisodeMetrics.finish and
-the env's episode clock assign in place), and hands the step's results back as torch tensors that share the
-kernel's fresh arrays.
+It gathers the kernel's constant inputs once through public methods (`BimanualEnv.read_columns`,
+`StageTracker.numpy_views`, `EpisodeMetrics.numpy_views`: the kernel updates the stage and metric state in place,
+so it must keep its storage: StageTracker.reset, EpisodeMetrics.finish and the env's episode clock assign in place),
+and hands the step's results back as torch tensors that share the kernel's fresh arrays.
 """
 
 from __future__ import annotations
@@ -19,23 +19,19 @@ from bidexhd.sim.observation_layout import FINGERTIP_SENSORS, NUM_TIPS, SENSOR_B
 class FusedPostStep:
     def __init__(self, env):
         self.env, n, data = env, env.num_envs, env.task_data
-        self.params = kernel.params_from_config(env.config, env.scene.table_height,
-                                                tuple(env._workspace_centre.tolist()))
-        nq = env.physics.qpos_slice.start  # state columns: time, qpos, qvel, ...
-        self.layout = kernel.Layout(
-            qpos_cols=env._qpos_index.numpy() + nq, qvel_cols=env._dof_index.numpy() + env.physics.qvel_slice.start,
-            sensor_cols=env._sensor_index.numpy(), low=env._low_np, span=env._span_np)
+        self.params = kernel.params_from_config(env.config, env.scene.table_height, env.workspace_centre)
+        columns = env.read_columns()
+        self.layout = kernel.Layout(  # state columns: time, qpos, qvel, ...
+            qpos_cols=columns.qpos + env.physics.qpos_slice.start, qvel_cols=columns.dof + env.physics.qvel_slice.start,
+            sensor_cols=columns.sensor, low=columns.low, span=columns.span)
         local = data.grasp_centre_local if env.config.reward.use_grasp_centre else data.geometric_centre_local
         self.task = kernel.TaskArrays(
             centre_local=local.numpy(), reference_pos=data.reference_pos.numpy(),
             reference_quat=data.reference_quat.numpy(), track_pos=data.track_pos.numpy(),
             track_length=data.track_length.numpy(), frequency=data.tracking_frequency.numpy(),
             identifier=data.identifier.numpy(), initial_pos=env.initial_obj_pos.numpy())
-        st, me = env.stages, env.metrics
-        self.stages = kernel.StageArrays(st.consecutive.numpy(), st.step.numpy(), st.reach_step.numpy(),
-                                         st.stage2.numpy())
-        self.metrics = kernel.MetricArrays(me._eps.numpy().ravel(), me.run.numpy(), me.r1.numpy(), me.elapsed.numpy(),
-                                           me.hits.numpy(), me.pending.numpy(), me.index.numpy(), me.length.numpy())
+        self.stages = kernel.StageArrays(**env.stages.numpy_views())
+        self.metrics = kernel.MetricArrays(**env.metrics.numpy_views())
         if env.reference is not None:
             r = env.reference
             self.reference = kernel.ReferenceArrays(r.stage1.numpy(), r.stage1_length.numpy(), r.track.numpy(),

@@ -49,6 +49,7 @@ SENSORS = size(SENSOR_BLOCKS)
 # offsets inside a side's sensor block (the tips follow each other)
 PALM, TIPS = SENSOR_OFFSETS["palm_pos"], SENSOR_OFFSETS["tip0_pos"]
 OBJ_POS, OBJ_QUAT = SENSOR_OFFSETS["obj_pos"], SENSOR_OFFSETS["obj_quat"]
+QUAT_SIZE = dict(SENSOR_BLOCKS)["obj_quat"]
 # columns of a quantities row: scaled joints | joint velocities | the sensor blocks | the (grasp) centre
 QUANTITY_SIZE = 2 * JOINTS + SENSORS + 3
 SENSOR_START, CENTRE_START = 2 * JOINTS, 2 * JOINTS + SENSORS
@@ -270,7 +271,7 @@ def _reward_row(p, q, row, task, d_ref, stage2, index, terms):
     ref = task.reference_pos[row]
     init = task.initial_pos[row]
     d_init = _distance(init[0], init[1], init[2], ref[0], ref[1], ref[2])
-    angle = _quat_angle(q[row, s + OBJ_QUAT : s + OBJ_QUAT + 4], task.reference_quat[row])
+    angle = _quat_angle(q[row, s + OBJ_QUAT : s + OBJ_QUAT + QUAT_SIZE], task.reference_quat[row])
     d_quat = 1.0 - math.cos(angle) if r.quat_distance == QUAT_COSINE else angle
     target = task.track_pos[row, index]
     d_track = _distance(ox, oy, oz, target[0], target[1], target[2])

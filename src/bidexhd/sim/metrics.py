@@ -31,6 +31,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -63,6 +64,14 @@ class EpisodeMetrics:
         self.index = torch.full((k, num_envs), -1, dtype=torch.long, device=self.device)
         self.length = torch.ones(num_envs, dtype=torch.long, device=self.device)
         self._rows = torch.arange(2 * num_envs, device=self.device)
+
+    def numpy_views(self) -> dict[str, np.ndarray]:
+        """The thresholds `eps` (K,) and the state as numpy views sharing the tensors' storage (CPU only), for code
+        that advances it in place (the fused CPU step); `update` rebinds its tensors, so that code must not mix with
+        it, and `finish` and `reset` assign in place."""
+        views = {name: getattr(self, name).numpy() for name in ("run", "r1", "elapsed", "hits", "pending", "index",
+                                                                 "length")}
+        return {"eps": self._eps.numpy().ravel(), **views}
 
     def keys(self) -> list[str]:
         return [f"{name}@{eps:g}" for eps in self.thresholds for name in ("r1", "r2")]

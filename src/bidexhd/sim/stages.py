@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import torch
 from torch import Tensor
 
@@ -79,6 +80,11 @@ class StageTracker:
         """(N,) bool: the env is tracking and has reached the last demo index l − 1 (terminate it)."""
         last = torch.as_tensor(track_length, device=self.device) - 1
         return self.stage2 & (self._raw_index() >= last)
+
+    def numpy_views(self) -> dict[str, np.ndarray]:
+        """The state as numpy views sharing the tensors' storage (CPU only), for code that advances it in place (the
+        fused CPU step); every method here assigns in place, so the views stay valid."""
+        return {name: getattr(self, name).numpy() for name in ("consecutive", "step", "reach_step", "stage2")}
 
     def reset(self, env_ids: Tensor) -> None:
         """Restart the given envs (index tensor or (N,) bool mask) in stage 1 at step 0."""
