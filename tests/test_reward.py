@@ -230,3 +230,15 @@ def test_the_contact_term_pays_a_palm_at_the_grasp_centre_with_its_own_weight():
     assert value(out, "r_total") == pytest.approx(value(default, "r_total") + 2.0)
     weighted.use_stage1 = False
     assert value(side_reward(weighted, **scene()), "r_contact") == 0.0  # a stage-1 term
+
+
+def test_the_kernel_parameters_are_generated_from_every_config_field():
+    from dataclasses import fields
+
+    from bidexhd.sim.reward import TERMS, kernel_params
+
+    params = kernel_params(RewardConfig(gate="or", quat_distance="cosine", scales=RewardScales(lift=2.5)))
+    assert params._fields == tuple(f.name for f in fields(RewardConfig))
+    assert (params.gate, params.quat_distance) == (1, 1) and params.scales[[t.name for t in TERMS].index("lift")] == 2.5
+    with pytest.raises(ValueError, match=r"RewardConfig\.gate 'xor' is not one of and, or"):
+        kernel_params(RewardConfig(gate="xor"))

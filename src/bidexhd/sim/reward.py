@@ -11,13 +11,13 @@ x_0 = the object's initial position in the simulator, x̂_i = current tracking t
   r_pos   = max(1 − ‖x − x̂_0‖ / ‖x_0 − x̂_0‖, 0),  r_quat = −D_quat(q, q̂_0)
 - r_bonus = 1 / (1 + ‖x − x̂_0‖) if ‖x − x̂_0‖ ≤ ε_succ else 0
 - r_track = exp(−w_t ‖x − x̂_i‖) in stage 2, else 0
+- r_contact = 1(‖x_w − g‖ ≤ contact_distance), paid like r_align: the palm is at the grasp centre (ours, not in
+  the paper; weight 0 by default)
 
 Stage 2 keeps r_align: the paper writes r_total = r_align + w_4 r_track for both stages, so after the
 switch r_lift and r_bonus still pull the object towards the *first* reference pose x̂_0 while r_track
 pulls it along the trajectory. That is the default; `align_in_stage2=False` pays r_align in stage 1
 only (closer to the public code, where the tracking term replaces the lift term).
-
-- r_contact = 1(‖x_w − g‖ ≤ contact_distance): the palm is at the grasp centre (weight 0 by default; ours)
 
 r_align = Σ scale · r over the stage-1 terms, r_total = r_align + Σ scale · r over the tracking terms; the scales
 are `RewardConfig.scales` (paper: w_1 appro, w_2 lift, w_3 bonus, w_4 track).
@@ -283,6 +283,8 @@ def kernel_params(config: RewardConfig) -> KernelParams:
         if f.name == "scales":
             values[f.name] = scale_values(config)
         elif f.name in CHOICES:
+            if value not in CHOICES[f.name]:
+                raise ValueError(f"RewardConfig.{f.name} '{value}' is not one of {', '.join(CHOICES[f.name])}")
             values[f.name] = CHOICES[f.name].index(value)
         elif isinstance(value, bool | int):
             values[f.name] = value
