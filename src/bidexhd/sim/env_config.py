@@ -120,11 +120,18 @@ def without_training_aids(config: EnvConfig, **changes: Any) -> EnvConfig:
     return replace(config, reference_start_share=0.0, assist=AssistConfig(), **changes)
 
 
+# The paper's names of the term weights (Table 3), the fields they were before the named terms: run directories
+# and commands written with them keep working.
+PAPER_WEIGHT_KEYS = {"reward.w_1": "reward.scales.appro", "reward.w_2": "reward.scales.lift",
+                     "reward.w_3": "reward.scales.bonus", "reward.w_4": "reward.scales.track"}
+
+
 def apply_overrides(config: EnvConfig, overrides: Mapping[str, Any]) -> EnvConfig:
     """Set EnvConfig fields in place, dotted for nested ones ({"episode_length": 200, "reward.gate": "or"});
-    scalars are coerced to the field's type, an unknown key is an error naming it."""
+    scalars are coerced to the field's type, an unknown key is an error naming it. The paper's weight names
+    (reward.w_1 … w_4) set the named terms' scales."""
     for key, value in overrides.items():
-        *parents, name = key.split(".")
+        *parents, name = PAPER_WEIGHT_KEYS.get(key, key).split(".")
         target = config
         for parent in parents:
             target = getattr(target, parent, None)
