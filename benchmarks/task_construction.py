@@ -2,7 +2,7 @@
 
 Usage: .venv/bin/python benchmarks/task_construction.py [--repeats 5] [--json]
 
-"cold" builds the default benchmark's demonstrations and object assets in an empty cache folder
+"cold" builds the default task suite's demonstrations and object assets in an empty cache folder
 (FK of the GRAB clips, pairing, CoACD where needed); "warm" repeats task construction with every
 cache filled, which is what `bidexhd tasks build` costs after the first run. Reports medians.
 """
@@ -24,10 +24,10 @@ def main() -> None:
     args = parser.parse_args()
     os.environ["BIDEXHD_CACHE"] = tempfile.mkdtemp(prefix="bidexhd-bench-")
     from bidexhd.assets.registry import AssetRegistry
-    from bidexhd.datasets.benchmark import build_demonstrations, load_benchmark
+    from bidexhd.datasets.task_suite import build_demonstrations, load_suite
     from bidexhd.tasks.builder import build_taskset
 
-    definition = load_benchmark()
+    definition = load_suite()
     start = time.perf_counter()
     demos, _ = build_demonstrations(definition, AssetRegistry(), show_progress=False)
     build_taskset(demos, definition.name, AssetRegistry(), show_progress=False)

@@ -39,15 +39,15 @@ def make_demo(num_frames: int = 60, fps: float = 30.0, lift_start: int = 20, see
     )
 
 
-def benchmark_taskset_file(group: tuple[str, str, str], pairs: int, **build_config) -> Path:
-    """A task-set file (in a fresh temporary folder) of the first `pairs` pairs of one default-benchmark group,
+def suite_taskset_file(group: tuple[str, str, str], pairs: int, **build_config) -> Path:
+    """A task-set file (in a fresh temporary folder) of the first `pairs` pairs of one default-suite group,
     from the real GRAB motions; `build_config` goes to TaskBuildConfig (splits)."""
     from bidexhd.assets.registry import AssetRegistry
-    from bidexhd.datasets.benchmark import build_demonstrations, load_benchmark
+    from bidexhd.datasets.task_suite import build_demonstrations, load_suite
     from bidexhd.tasks.builder import build_taskset
     from bidexhd.tasks.config import TaskBuildConfig
 
-    definition = load_benchmark()
+    definition = load_suite()
     groups = tuple(replace(g, pairs=g.pairs[:pairs]) for g in definition.groups if g.key == group)
     registry = AssetRegistry()
     demos, failures = build_demonstrations(replace(definition, groups=groups), registry, show_progress=False)
@@ -64,7 +64,7 @@ KNIFE_GROUP = ("lift", "utensil", "shape")
 def knife_taskset_file(pairs: int) -> Path:
     """The first `pairs` knife pairs of (lift, utensil, shape), all Train: their objects start within 0.1 m of the
     reference, so stage 2 comes early."""
-    return benchmark_taskset_file(KNIFE_GROUP, pairs, min_group_size_for_test=99)
+    return suite_taskset_file(KNIFE_GROUP, pairs, min_group_size_for_test=99)
 
 
 def read_metrics_rows(run_dir: Path) -> list[dict]:

@@ -1,10 +1,10 @@
-"""BimanualEnv on the real default benchmark: every task steps, resets, rewards and metrics are wired."""
+"""BimanualEnv on the real default task suite: every task steps, resets, rewards and metrics are wired."""
 
 import numpy as np
 import pytest
 import torch
 
-from bidexhd.datasets.benchmark import build_demonstrations, load_benchmark
+from bidexhd.datasets.task_suite import build_demonstrations, load_suite
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.env_config import EnvConfig
 from bidexhd.sim.reward import RewardConfig
@@ -13,7 +13,7 @@ from bidexhd.tasks.builder import build_taskset
 
 @pytest.fixture(scope="module")
 def taskset(registry):
-    demos, _ = build_demonstrations(load_benchmark(), registry, show_progress=False)
+    demos, _ = build_demonstrations(load_suite(), registry, show_progress=False)
     return build_taskset(demos, "grab_default", registry, show_progress=False)
 
 
@@ -164,9 +164,9 @@ def test_a_segment_longer_than_the_episode_ends_by_finishing_not_by_time_out():
     tasks start within ε of x̂_0, so holding still switches to stage 2 after u steps and the episode ends when the
     tracking clock has played the segment, although episode_length (10) is far shorter."""
     from bidexhd.tasks.taskset import TaskSet
-    from factories import benchmark_taskset_file
+    from factories import suite_taskset_file
 
-    knives = TaskSet.load(benchmark_taskset_file(("lift", "utensil", "shape"), 2, min_group_size_for_test=99))
+    knives = TaskSet.load(suite_taskset_file(("lift", "utensil", "shape"), 2, min_group_size_for_test=99))
     ends = {}
     for approach in (150, None):
         config = EnvConfig(action_mode="delta", object_noise=0.0, episode_length=10, approach_steps=approach)

@@ -27,7 +27,7 @@ from bidexhd.report.per_task import per_task_table
 from bidexhd.report.runs import load_runs
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.tasks.taskset import SPLITS, TaskSet
-from factories import benchmark_taskset_file
+from factories import suite_taskset_file
 
 GROUP = ("pour", "vessel", "vessel")
 KEYS = [f"{m}@{eps}" for eps in ("0.05", "0.075", "0.1") for m in ("r1", "r2")]
@@ -35,8 +35,8 @@ KEYS = [f"{m}@{eps}" for eps in ("0.05", "0.075", "0.1") for m in ("r1", "r2")]
 
 @functools.cache
 def tiny_taskset() -> Path:
-    """Four pour pairs of the default benchmark: Train 2, Test Comb 0, Test New 2."""
-    return benchmark_taskset_file(GROUP, 4, min_group_size_for_test=4, train_fraction=0.5)
+    """Four pour pairs of the default task suite: Train 2, Test Comb 0, Test New 2."""
+    return suite_taskset_file(GROUP, 4, min_group_size_for_test=4, train_fraction=0.5)
 
 
 @functools.cache

@@ -28,7 +28,7 @@ from bidexhd.demonstrations.format import load_demonstration, save_demonstration
 from bidexhd.errors import InputError
 from bidexhd.report.runs import ReportInputError, read_metrics
 from bidexhd.tasks.taskset import TaskSet
-from factories import benchmark_taskset_file, make_demo
+from factories import make_demo, suite_taskset_file
 
 FUZZ = settings(max_examples=50, deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
@@ -210,7 +210,7 @@ def test_fuzz_demonstration_arrays(demo_file, damage, meta_damage):
 
 @pytest.fixture(scope="module")
 def taskset_file() -> Path:
-    return benchmark_taskset_file(("pour", "vessel", "vessel"), pairs=1)
+    return suite_taskset_file(("pour", "vessel", "vessel"), pairs=1)
 
 
 def check_taskset(folder: Path, path: Path, original: Path) -> None:

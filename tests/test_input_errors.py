@@ -16,12 +16,12 @@ from bidexhd.cli.main import main
 from bidexhd.demonstrations.format import load_demonstration, save_demonstration
 from bidexhd.errors import CheckpointError, DemonstrationError, TaskSetError
 from bidexhd.tasks.taskset import TaskSet
-from factories import benchmark_taskset_file, make_demo
+from factories import make_demo, suite_taskset_file
 
 
 @pytest.fixture(scope="module")
 def taskset_file():
-    return benchmark_taskset_file(("pour", "vessel", "vessel"), pairs=1)
+    return suite_taskset_file(("pour", "vessel", "vessel"), pairs=1)
 
 
 def one_error_line(capsys) -> str:

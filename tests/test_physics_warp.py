@@ -22,7 +22,7 @@ from bidexhd.sim.scene import build_scenes
 from bidexhd.sim.scene_batched import build_batched_scene
 from bidexhd.sim.warp_config import WarpConfig
 from bidexhd.tasks.taskset import TaskSet
-from factories import benchmark_taskset_file
+from factories import suite_taskset_file
 
 GROUP = ("inspect", "shape", "figure")
 NUM_ENVS = 3  # two tasks: world 2 runs task 0 again (row = world mod rows)
@@ -41,7 +41,7 @@ CONTACT_TOL = {"joint_p95": 0.15, "joint_median": 1e-3, "object": 0.04, "reward_
 @functools.cache
 def tiny_taskset_file() -> Path:
     """Two inspect tasks whose objects have different meshes and piece counts (duck: 3 pieces, apple: 2)."""
-    return benchmark_taskset_file(GROUP, 2, min_group_size_for_test=99)
+    return suite_taskset_file(GROUP, 2, min_group_size_for_test=99)
 
 
 @pytest.fixture(scope="module")

@@ -16,8 +16,8 @@ from bidexhd.algorithms.policy_kinds import POLICY_KINDS, evaluate_checkpoint, p
 from bidexhd.algorithms.rollout_policy import checkpoint_policy
 from bidexhd.assets.procedural_meshes import procedural_names
 from bidexhd.assets.registry import MESH_RESOLVERS, AssetRegistry, parse_mesh_id
-from bidexhd.datasets.benchmark import load_benchmark
 from bidexhd.datasets.sources import SOURCES, SourceOptions, load_source
+from bidexhd.datasets.task_suite import load_suite
 from bidexhd.demonstrations.format import save_demonstration
 from bidexhd.errors import CheckpointError
 from bidexhd.sim.env import BimanualEnv
@@ -26,9 +26,9 @@ from factories import make_demo
 from taco_fixture import TOOL_ID, make_taco_root
 
 
-def one_pair_benchmark(folder: Path) -> str:
-    """The default benchmark cut to its first group's first pair, as a definition file."""
-    definition = json.loads(Path(load_benchmark().path).read_text())
+def one_pair_suite(folder: Path) -> str:
+    """The default task suite cut to its first group's first pair, as a definition file."""
+    definition = json.loads(Path(load_suite().path).read_text())
     definition["groups"] = [{**definition["groups"][0], "pairs": definition["groups"][0]["pairs"][:1]}]
     folder.mkdir(parents=True, exist_ok=True)
     path = folder / "one_pair.json"
@@ -37,8 +37,8 @@ def one_pair_benchmark(folder: Path) -> str:
 
 
 def source_case(name: str, folder: Path) -> tuple[SourceOptions, AssetRegistry]:
-    if name == "benchmark":
-        return SourceOptions(benchmark=one_pair_benchmark(folder)), AssetRegistry()
+    if name == "suite":
+        return SourceOptions(suite=one_pair_suite(folder)), AssetRegistry()
     if name == "procedural":
         return SourceOptions(per_triplet=1, seed=3), AssetRegistry()
     if name == "taco":

@@ -110,7 +110,7 @@ def test_per_task_table_has_split_start_distance_hold_flag_and_intervals(tmp_pat
     assert rows["t/test_new0"][2:5] == ["Test New", "--", "no"]  # no validation report row for it
     assert rows["t/test_new0"][5].startswith("50.00 [")
     assert "mini.floating.validation.json" in table.caption and "BiDexHD-IPPO 2 ep" in table.caption
-    assert "ours: mini-v1, 2 tasks" in document.tables[0].rows[0]  # the benchmark version names our rows
+    assert "ours: mini-v1, 2 tasks" in document.tables[0].rows[0]  # the task-suite version names our rows
 
 
 def test_old_evaluations_without_episode_values_render_without_interval_and_say_so_once(tmp_path):
@@ -125,7 +125,7 @@ def test_old_evaluations_without_episode_values_render_without_interval_and_say_
         "No interval in the cells of")[1].split("\n")[0]
 
 
-def test_mismatched_task_sets_epsilons_and_benchmarks_are_refused_naming_the_inputs(tmp_path):
+def test_mismatched_task_sets_epsilons_and_suites_are_refused_naming_the_inputs(tmp_path):
     def refused(*runs) -> str:
         with pytest.raises(ReportInputError, match="refusing to average") as error:
             build_report(runs, tmp_path / "report", OPTIONS)
@@ -143,15 +143,15 @@ def test_mismatched_task_sets_epsilons_and_benchmarks_are_refused_naming_the_inp
     message = refused(one, rf.make_run(tmp_path, "moved", moved))  # same file name, but a task changed split
     assert "task 'one/train0' is Train in" in message and "but Test New in" in message and "moved" in message
 
-    def taskset(name: str, benchmark: str, tasks: list[str]) -> str:
+    def taskset(name: str, suite: str, tasks: list[str]) -> str:
         path = tmp_path / name
-        np.savez(path, manifest=np.array(json.dumps({"name": benchmark, "tasks": tasks})))
+        np.savez(path, manifest=np.array(json.dumps({"name": suite, "tasks": tasks})))
         return str(path)
 
     v1, v2 = taskset("a.npz", "bench-v1", ["x"]), taskset("b.npz", "bench-v2", ["x"])
     message = refused(rf.teacher(tmp_path, "v1", A, {"train": [0.5]}, taskset=v1),
                       rf.teacher(tmp_path, "v2", B, {"train": [0.5]}, taskset=v2))
-    assert "benchmark versions (task set names) differ: bench-v1" in message and "bench-v2" in message
+    assert "task-suite versions (task set names) differ: bench-v1" in message and "bench-v2" in message
     same, other = taskset("copy.npz", "bench-v1", ["x"]), taskset("other.npz", "bench-v1", ["y"])
     build_report([rf.teacher(tmp_path, "c1", A, {"train": [0.5]}, taskset=v1),
                   rf.teacher(tmp_path, "c2", B, {"train": [0.5]}, taskset=same)], tmp_path / "ok", OPTIONS)

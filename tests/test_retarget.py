@@ -9,7 +9,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from bidexhd.datasets.benchmark import build_demonstrations, load_benchmark
+from bidexhd.datasets.task_suite import build_demonstrations, load_suite
 from bidexhd.sim.replay import penetrations
 from bidexhd.sim.retarget import RetargetConfig, Retargeter, floating_wrist, frame_errors, retarget_task
 from bidexhd.sim.scene import SceneConfig, build_scene
@@ -32,7 +32,7 @@ def short_task(task, start: int, stop: int):
 @pytest.fixture(scope="session")
 def small_taskset(registry) -> TaskSet:
     """One GRAB task (knife lift + cylinder lift), valid for the floating hands."""
-    definition = load_benchmark()
+    definition = load_suite()
     groups = tuple(replace(g, pairs=g.pairs[:1]) for g in definition.groups if g.key == GROUP)
     demos, failures = build_demonstrations(replace(definition, groups=groups), registry, show_progress=False)
     assert not failures

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from mujoco import rollout
 
-from bidexhd.datasets.benchmark import build_demonstrations, load_benchmark
+from bidexhd.datasets.task_suite import build_demonstrations, load_suite
 from bidexhd.demonstrations.hand_frame import hand_frame_from_keypoints
 from bidexhd.sim import leap_constants as leap
 from bidexhd.sim.leap_hand import SIDE_BIT, palm_frame
@@ -24,7 +24,7 @@ GROUPS = [("pour", "vessel", "vessel"), ("lift", "utensil", "shape")]
 
 @pytest.fixture(scope="module")
 def taskset(registry):
-    definition = load_benchmark()
+    definition = load_suite()
     groups = tuple(replace(g, pairs=g.pairs[:2]) for g in definition.groups if g.key in GROUPS)
     demos, failures = build_demonstrations(replace(definition, groups=groups), registry, show_progress=False)
     assert not failures

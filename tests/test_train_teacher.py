@@ -18,7 +18,7 @@ from bidexhd.algorithms.train_teacher import resume_config, train_teacher
 from bidexhd.cli.main import build_parser, main
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.utils.overrides import parse_override
-from factories import benchmark_taskset_file, read_metrics_rows
+from factories import read_metrics_rows, suite_taskset_file
 
 GROUP = ("pour", "vessel", "vessel")
 
@@ -26,7 +26,7 @@ GROUP = ("pour", "vessel", "vessel")
 @functools.cache
 def tiny_taskset_file() -> Path:
     """Four pour pairs: two Train tasks, the others Test (comb or new, as their tools and objects fall)."""
-    return benchmark_taskset_file(GROUP, 4, min_group_size_for_test=4, train_fraction=0.5)
+    return suite_taskset_file(GROUP, 4, min_group_size_for_test=4, train_fraction=0.5)
 
 
 def tiny_config(**changes) -> TeacherConfig:

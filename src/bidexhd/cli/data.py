@@ -3,26 +3,50 @@
 from __future__ import annotations
 
 import argparse
+import sys
 from pathlib import Path
 
 from bidexhd.assets.registry import AssetRegistry
 from bidexhd.cli.config_flags import add_config_flags, config_from_args, flag_names
 from bidexhd.cli.output import print_json, print_table
-from bidexhd.datasets.sources import SOURCES, SourceOptions, load_source
+from bidexhd.datasets.sources import SOURCE_ALIASES, SOURCES, SourceOptions, load_source, resolve_source
 from bidexhd.demonstrations.format import Demonstration, load_demonstration, save_demonstration
 from bidexhd.utils.progress import progress
 
 
-def add_source_arguments(parser: argparse.ArgumentParser, default: str = "benchmark") -> None:
-    """--source (one of the registered demonstration sources, or 'grab') and a flag per SourceOptions field."""
+def add_source_arguments(parser: argparse.ArgumentParser, default: str = "suite") -> None:
+    """--source (one of the registered demonstration sources, or 'grab') and a flag per SourceOptions field,
+    plus the deprecated `--source benchmark` and `--benchmark NAME` (now `suite`, `--suite NAME`)."""
     sources = "; ".join(f"{s.name}: {s.help} ({flag_names(s.options, {})})" for s in SOURCES.values())
-    parser.add_argument("--source", choices=(*SOURCES, "grab"), default=default,
-                        help=f"where demonstrations come from: {sources}; grab: the raw single-hand clips")
+    aliases = "; ".join(f"{old}: deprecated name of {new}" for old, new in SOURCE_ALIASES.items())
+    parser.add_argument("--source", choices=(*SOURCES, "grab", *SOURCE_ALIASES), default=default,
+                        help=f"where demonstrations come from: {sources}; grab: the raw single-hand clips; {aliases}")
     add_config_flags(parser, SourceOptions)
+    add_suite_alias(parser)
+
+
+class _DeprecatedSuiteFlag(argparse.Action):
+    def __call__(self, parser, namespace, values, option_string=None) -> None:
+        print(f"warning: {option_string} is deprecated; use --suite", file=sys.stderr)
+        setattr(namespace, self.dest, values)
+
+
+def add_suite_alias(parser: argparse.ArgumentParser, dest: str = "suite") -> None:
+    """`--benchmark NAME`: the deprecated spelling of `--suite NAME` (the same value, under `dest`)."""
+    parser.add_argument("--benchmark", dest=dest, action=_DeprecatedSuiteFlag, default=argparse.SUPPRESS,
+                        metavar="NAME", help="deprecated alias of --suite")
 
 
 def source_options(args: argparse.Namespace) -> SourceOptions:
     return config_from_args(SourceOptions, args)
+
+
+def source_name(args: argparse.Namespace) -> str:
+    """The --source value, a deprecated alias replaced by the source it names."""
+    name = resolve_source(args.source)
+    if name != args.source:
+        print(f"warning: --source {args.source} is deprecated; use --source {name}", file=sys.stderr)
+    return name
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -48,12 +72,15 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def summarise(demo: Demonstration) -> dict:
+    from bidexhd.datasets.task_suite import suite_of
+
     lift = {k: float(getattr(demo, f"{k}_pos")[:, 2].max() - getattr(demo, f"{k}_pos")[0, 2])
             for k in ("tool", "object")}
     return {"file": demo.path, "sequence": demo.name, "triplet": list(demo.triplet),
             "source": demo.meta["source"], "frames": demo.num_frames, "fps": demo.fps,
             "seconds": demo.num_frames / demo.fps, "tool_mesh": demo.meta["tool_mesh"],
-            "object_mesh": demo.meta["object_mesh"], "max_lift_m": lift, "meta": demo.meta,
+            "object_mesh": demo.meta["object_mesh"], "suite": suite_of(demo.meta), "max_lift_m": lift,
+            "meta": demo.meta,
             "has_keypoints21": demo.left_keypoints21 is not None}
 
 
@@ -61,7 +88,7 @@ def list_command(args: argparse.Namespace) -> int:
     registry = AssetRegistry(args.taco_root)
     if args.source == "grab":
         return _list_grab_clips(args, registry)
-    name, demos, failures = load_source(args.source, source_options(args), registry, not args.json)
+    name, demos, failures = load_source(source_name(args), source_options(args), registry, not args.json)
     rows = [summarise(d) for d in demos]
     if args.json:
         print_json({"name": name, "demonstrations": rows, "skipped": failures})
@@ -107,6 +134,8 @@ def show_command(args: argparse.Namespace) -> int:
     for key in ("license", "mirrored", "idle_note"):
         if key in demo.meta:
             print(f"{key:>16}: {demo.meta[key]}")
+    if summary["suite"] is not None:
+        print(f"{'suite':>16}: {summary['suite']}")
     for key, value in demo.arrays().items():
         print(f"{key:>16}: shape {value.shape}, range [{value.min():.3f}, {value.max():.3f}]")
     return 0
@@ -118,7 +147,7 @@ def export_command(args: argparse.Namespace) -> int:
     if args.source == "grab" and args.clip:
         written = [_export_clip(args.clip, args.side, out, registry)]
     else:
-        source = "benchmark" if args.source == "grab" else args.source
+        source = "suite" if args.source == "grab" else source_name(args)
         _, demos, failures = load_source(source, source_options(args), registry, not args.json)
         for failure in failures:
             print(f"skipped: {failure}")

@@ -1,4 +1,4 @@
-"""`bidexhd quickstart`: the whole pipeline on one group of the default benchmark — tasks from the real GRAB
+"""`bidexhd quickstart`: the whole pipeline on one group of the default task suite — tasks from the real GRAB
 motions, replay validation, an IPPO teacher, a DAgger student, evaluation of both, the report — sized by
 `--budget` (small: about 20 minutes on 2 CPU cores). Running it again resumes where it stopped."""
 
@@ -8,15 +8,17 @@ import argparse
 import time
 from dataclasses import replace
 
+from bidexhd.cli.data import add_suite_alias
 from bidexhd.cli.run_dirs import writable_folder
 from bidexhd.reproduce.plan import Stage
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    quickstart = subparsers.add_parser("quickstart", help="run the whole pipeline on a small part of the benchmark",
+    quickstart = subparsers.add_parser("quickstart", help="run the whole pipeline on a small part of the task suite",
                                        description=__doc__)
     quickstart.add_argument("--out", default="runs/quickstart", help="output folder")
-    quickstart.add_argument("--benchmark", default="grab_default", help="benchmark name or JSON path")
+    quickstart.add_argument("--suite", default="grab_default", help="task-suite name or definition JSON path")
+    add_suite_alias(quickstart)
     quickstart.add_argument("--budget", choices=("small", "tiny"), default="small",
                             help="small: ~20 min on 2 cores; tiny: seconds, a smoke test whose numbers mean nothing")
     quickstart.add_argument("--no-progress", action="store_true", help="no progress bars")
@@ -29,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
     from bidexhd.reproduce.runners import RUNNERS
 
     out, budget, start = writable_folder(args.out), BUDGETS[args.budget], time.perf_counter()
-    stages = quickstart_stages(budget, out, args.benchmark)
+    stages = quickstart_stages(budget, out, args.suite)
     check_same_config(out, quickstart_config(budget, out / "tasks.npz"))
     runners = {**RUNNERS, "tasks": build_tasks_stage, "validate": validate_stage}
     if not run_plan(stages, out, runners, show_progress=not args.no_progress):
@@ -39,15 +41,16 @@ def run(args: argparse.Namespace) -> int:
 
 
 def build_tasks_stage(stage: Stage, show_progress: bool) -> bool:
-    """The benchmark's task set (real GRAB motions); with `pairs`, only that group from its first pairs."""
+    """The task suite's task set (real GRAB motions); with `pairs`, only that group from its first pairs.
+    Stage settings written before the rename name the suite "benchmark"; they are read too."""
     from bidexhd.assets.registry import AssetRegistry
     from bidexhd.cli.tasks import print_summary
-    from bidexhd.datasets.benchmark import build_demonstrations, load_benchmark
+    from bidexhd.datasets.task_suite import build_demonstrations, load_suite
     from bidexhd.tasks.builder import build_taskset
     from bidexhd.tasks.config import TaskBuildConfig
 
     registry, settings = AssetRegistry(), stage.settings
-    definition, config = load_benchmark(settings["benchmark"]), None
+    definition, config = load_suite(settings["suite"] if "suite" in settings else settings["benchmark"]), None
     if settings["pairs"] is not None:
         group = tuple(settings["group"])
         kept = tuple(replace(g, pairs=g.pairs[: settings["pairs"]]) for g in definition.groups if g.key == group)

@@ -12,7 +12,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "evaluation JSON files and write OUT/report.md and a self-contained OUT/report.html: Table 1 "
                     "beside the paper's numbers first, every cell with a 95 % bootstrap interval, its episode count "
                     "and, for several seeds of a row, mean ± sd. Evaluations of different task sets, ε sets or "
-                    "benchmark versions are refused.")
+                    "task-suite versions are refused.")
     report.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run directories or evaluation JSON files")
     report.add_argument("--out", default="runs/report", help="report folder (default runs/report)")
     report.add_argument("--title", default="BiDexHD results")

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from bidexhd.assets.registry import AssetRegistry
-from bidexhd.cli.data import add_source_arguments, source_options
+from bidexhd.cli.data import add_source_arguments, source_name, source_options
 from bidexhd.cli.output import parse_group, print_json, print_table
 from bidexhd.cli.validate import add_parser as add_validate_parser
 from bidexhd.datasets.sources import load_source
@@ -45,7 +45,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def build(args: argparse.Namespace) -> tuple[TaskSet, float]:
     registry = AssetRegistry(args.taco_root)
-    name, demos, failures = load_source(args.source, source_options(args), registry, not args.json)
+    name, demos, failures = load_source(source_name(args), source_options(args), registry, not args.json)
     config = TaskBuildConfig(groups=args.group, table_height=args.table_height, seed=args.seed)
     start = time.perf_counter()
     taskset = build_taskset(demos, name, registry, config, failures, show_progress=not args.json)

@@ -14,8 +14,8 @@ from bidexhd.errors import DemonstrationError
 
 @dataclass(kw_only=True)
 class SourceOptions:
-    benchmark: str = "grab_default"
-    """Benchmark definition name (bidexhd/benchmarks/<name>.json) or path, for source 'benchmark'."""
+    suite: str = "grab_default"
+    """Task-suite name (bidexhd/suites/<name>.json) or definition path, for source 'suite'."""
     folder: str | None = None
     """Folder of demonstration .npz files, for source 'folder'."""
     taco_root: str | None = None
@@ -50,10 +50,10 @@ class DemonstrationSource:
     "taco:013"; None where the files name their own (any resolver)."""
 
 
-def _read_benchmark(options: SourceOptions, registry: AssetRegistry, show_progress: bool):
-    from bidexhd.datasets.benchmark import build_demonstrations, load_benchmark
+def _read_suite(options: SourceOptions, registry: AssetRegistry, show_progress: bool):
+    from bidexhd.datasets.task_suite import build_demonstrations, load_suite
 
-    definition = load_benchmark(options.benchmark)
+    definition = load_suite(options.suite)
     demos, failures = build_demonstrations(definition, registry, show_progress)
     return definition.name, demos, failures
 
@@ -85,8 +85,7 @@ def _read_folder(options: SourceOptions, registry: AssetRegistry, show_progress:
 
 
 SOURCES: dict[str, DemonstrationSource] = {source.name: source for source in (
-    DemonstrationSource("benchmark", "GRAB clips paired by a benchmark definition", ("benchmark",),
-                        _read_benchmark, "grab"),
+    DemonstrationSource("suite", "GRAB clips paired by a task-suite definition", ("suite",), _read_suite, "grab"),
     DemonstrationSource("procedural", "generated motions on procedural meshes", ("per_triplet", "seed"),
                         _read_procedural, "procedural"),
     DemonstrationSource("taco", "TACO V1 recordings (your MANO model)", ("taco_root", "mano_dir", "actions"),
@@ -96,9 +95,19 @@ SOURCES: dict[str, DemonstrationSource] = {source.name: source for source in (
 )}
 
 
+SOURCE_ALIASES: dict[str, str] = {"benchmark": "suite"}
+"""Deprecated source names still accepted: old name -> the source it now is."""
+
+
+def resolve_source(source: str) -> str:
+    """The registered name of `source`, an alias replaced by its source (unknown names are returned as given)."""
+    return SOURCE_ALIASES.get(source, source)
+
+
 def load_source(source: str, options: SourceOptions, registry: AssetRegistry,
                 show_progress: bool = True) -> tuple[str, list[Demonstration], list[str]]:
     """(task-set name, demonstrations, one message per demonstration that could not be used)."""
+    source = resolve_source(source)
     if source not in SOURCES:
         raise ValueError(f"unknown source '{source}' (choose from {', '.join(SOURCES)})")
     return SOURCES[source].read(options, registry, show_progress)

@@ -51,7 +51,7 @@ class ReportFiles:
 
 def build_report(paths: Sequence[str | Path], out_dir: str | Path, options: ReportOptions | None = None) -> ReportFiles:
     """Raises ReportInputError on a run directory without evaluation.json and on evaluations that differ in
-    task set, ε set or benchmark version (before writing anything)."""
+    task set, ε set or task-suite version (before writing anything)."""
     options = options or ReportOptions()
     out_dir = Path(out_dir)
     runs = load_runs(list(paths))

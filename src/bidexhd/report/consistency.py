@@ -1,7 +1,7 @@
-"""Refuse to average evaluations that are not comparable: other task sets, ε sets or benchmark versions.
+"""Refuse to average evaluations that are not comparable: other task sets, ε sets or task-suite versions.
 
 A task set is identified by its content when the evaluation's "taskset" file can be read (a digest of its
-manifest: task ids, splits, validity, build config), else by the path as written. The benchmark version is the
+manifest: task ids, splits, validity, build config), else by the path as written. The task-suite version is the
 task set's name (e.g. "grab-bimanual-v1"). Evaluations without a "taskset" field are not compared by it, but a
 task that two evaluations put in different splits always means different task sets.
 """
@@ -28,13 +28,13 @@ class TaskSetInfo:
     """As the evaluation wrote it."""
     file: Path | None
     """The readable task set file; None where it cannot be read from here."""
-    benchmark: str | None
-    """The task set's name (its benchmark version); None without the file."""
+    suite: str | None
+    """The task set's name (its task-suite version); None without the file."""
     identity: str
 
     @property
     def label(self) -> str:
-        return self.benchmark or Path(self.path).name
+        return self.suite or Path(self.path).name
 
 
 @lru_cache(maxsize=64)
@@ -55,12 +55,11 @@ def shared_taskset(evals: Sequence[Evaluation]) -> TaskSetInfo | None:
 
 
 def check_comparable(evals: Sequence[Evaluation]) -> None:
-    """Raise ReportInputError naming the inputs that differ (thresholds, benchmark version, task set)."""
+    """Raise ReportInputError naming the inputs that differ (thresholds, task-suite version, task set)."""
     named = [e for e in evals if e.taskset]
     problems = [_differ(evals, "ε sets (thresholds)", lambda e: str(list(e.thresholds)))]
-    benchmarks = [e for e in named if taskset_info(e.taskset).benchmark]
-    problems.append(_differ(benchmarks, "benchmark versions (task set names)",
-                            lambda e: taskset_info(e.taskset).benchmark))
+    suites = [e for e in named if taskset_info(e.taskset).suite]
+    problems.append(_differ(suites, "task-suite versions (task set names)", lambda e: taskset_info(e.taskset).suite))
     if not problems[-1]:
         problems.append(_differ(named, "task sets", lambda e: taskset_info(e.taskset).identity,
                                 lambda e: e.taskset))

@@ -47,7 +47,7 @@ def headline_table(evals: Sequence[Evaluation], taskset: TaskSetInfo | None,
                   f"Table 1: r1 / r2 per split, ε_succ = ε_track = {epsilon:g}, ours beside the paper",
                   f"{AVERAGING} +DAgger rows: students with K = {PAPER_K}. Rows labelled '{paper.LABEL}' are the "
                   f"paper's published numbers ({paper.TABLE1_SOURCE}; its task counts per split from "
-                  f"{paper.TASKS_SOURCE}), on another benchmark and budget than ours. {modes}"
+                  f"{paper.TASKS_SOURCE}), on another task suite and budget than ours. {modes}"
                   f"'{NO_TASKS}': no task of that split.")
 
 

@@ -1,6 +1,6 @@
 """The paper's published numbers (/work/shared/paper/bidexhd.tex, arXiv 2410.02477), with the table they come from.
 
-All are the paper's TACO benchmark (141 tasks: 94 Train, 9 Test Comb, 38 Test New), ε_succ = ε_track = 0.1 unless
+All are the paper's TACO task suite (141 tasks: 94 Train, 9 Test Comb, 38 Test New), ε_succ = ε_track = 0.1 unless
 the table varies ε. Values in %, in the order Train r1, Train r2, Test Comb r1, Test Comb r2, Test New r1,
 Test New r2. Tables are numbered in the order of their captions in the tex: Table 1 `tab:main-results`,
 Table 2 `tab:K`, Table 3 `tab:eps`, Table 4 `tab:task-composition`.

@@ -1,4 +1,4 @@
-"""The quickstart: the whole pipeline on one sub-task group of the default benchmark, sized by a budget.
+"""The quickstart: the whole pipeline on one sub-task group of the default task suite, sized by a budget.
 
 Stages: build the task set from the GRAB motions, retarget and replay every task to mark infeasible ones,
 train an IPPO teacher on one group, distil a K = 5 student for that group's category restricted to that
@@ -26,7 +26,7 @@ class QuickstartBudget:
     mode at 30 CPU-minutes on this group (BENCHMARKS.md, "Demonstration-guided teachers"). Teachers get the CPU
     preset's physics assist over the first half of their iterations (ReproduceConfig.teacher_assist_share)."""
     pairs: int | None = None
-    """Build only the group, from its first `pairs` benchmark pairs (None: the whole benchmark, every group)."""
+    """Build only the group, from its first `pairs` suite pairs (None: the whole task suite, every group)."""
     teacher_iterations: int
     teacher_envs: int
     teacher_net: tuple[int, ...]
@@ -70,11 +70,11 @@ def quickstart_config(budget: QuickstartBudget, taskset: str | Path) -> Reproduc
                           else {})})
 
 
-def quickstart_stages(budget: QuickstartBudget, out: str | Path, benchmark: str = "grab_default") -> list[Stage]:
+def quickstart_stages(budget: QuickstartBudget, out: str | Path, suite: str = "grab_default") -> list[Stage]:
     out = Path(out)
     taskset = out / "tasks.npz"
     config = quickstart_config(budget, taskset)
-    stages = [Stage("tasks", "tasks", out, {"benchmark": benchmark, "group": budget.group, "pairs": budget.pairs}),
+    stages = [Stage("tasks", "tasks", out, {"suite": suite, "group": budget.group, "pairs": budget.pairs}),
               Stage("validate", "validate", out, {"taskset": str(taskset)})]
     plan = build_plan(config, out, groups=(budget.group,))
     report = plan[-1]

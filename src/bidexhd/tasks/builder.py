@@ -24,7 +24,7 @@ class TaskRejected(ValueError):
 
 
 def group_key(demo: Demonstration) -> tuple[str, str, str]:
-    """Benchmarks name the semantic group in meta; otherwise the triplet is the group (paper)."""
+    """Task suites name the semantic group in meta; otherwise the triplet is the group (paper)."""
     return tuple(demo.meta.get("group", demo.triplet))  # type: ignore[return-value]
 
 

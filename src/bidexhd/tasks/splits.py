@@ -1,7 +1,7 @@
 """Train / Test Comb / Test New splits within each sub-task group (paper B.2).
 
 Splits are taken over the *valid* tasks only: a task that replay validation marks invalid is not a task
-of the benchmark (the paper splits the tasks that survive its filters), so it is in no split
+of the task suite (the paper splits the tasks that survive its filters), so it is in no split
 (`split == EXCLUDED`) and does not count toward any group's size or training instances.
 
 Valid tasks of a group, in sequence order: the first `train_fraction` train (groups smaller than
