@@ -2,7 +2,7 @@
 # GPU check of the MuJoCo Warp backend on a machine with an NVIDIA GPU: env steps/s of
 # `bidexhd bench env --backend warp` at 1,024 / 4,096 / 16,384 envs, then a short IPPO teacher run on the
 # Warp backend, and a summary of env steps/s and learning fps (env steps per second of training wall time).
-# Target on one H100: >= 200,000 env steps/s at 4,096+ envs for the default benchmark scene.
+# Target on one H100: >= 200,000 env steps/s at 4,096+ envs for the default task suite's scene.
 #
 # Usage: scripts/gpu_check.sh [TASKSET]     (default tasks/grab_default.npz, built from the GRAB wheel if missing)
 # Environment: PYTHON (python3), OUT_DIR (runs/gpu_check), ITERATIONS (20), TRAIN_ENVS (4096), STEPS (50).
