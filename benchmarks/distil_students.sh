@@ -4,7 +4,8 @@
 #   benchmarks/distil_students.sh TASKSET CATEGORY OUT_DIR TEACHER_RUN [TEACHER_RUN ...]
 # Env: ITERATIONS (fixed iterations per training run; unset: run for MINUTES of wall time, stopped by SIGTERM,
 # which saves a final checkpoint), MINUTES (default 11), POINTS (cloud size, default 128), ENVS (default 32),
-# BC_ITERATIONS (default ITERATIONS), EPISODES (evaluation episodes per task, default 4), TEACHER_EVAL (default 1).
+# BC_ITERATIONS (default ITERATIONS), EPISODES (evaluation episodes per task, default 4), TEACHER_EVAL (default 1),
+# KS (the students' K values, default "5 0").
 set -euo pipefail
 taskset=$1 category=$2 out=$3
 shift 3
@@ -18,7 +19,7 @@ train() {  # the iteration budget, or the wall-clock one
 }
 iterations=()
 [ -n "${ITERATIONS:-}" ] && iterations=(--iterations "$ITERATIONS")
-for K in 5 0; do
+for K in ${KS:-5 0}; do
   train .venv/bin/bidexhd train student "${common[@]}" "${iterations[@]}" --teachers "$@" --k-future $K \
     --out "$out/student-k$K"
 done
@@ -34,7 +35,7 @@ if [ "${TEACHER_EVAL:-1}" = 1 ]; then
       --out "$out/eval-teacher-$(basename "$teacher").json"
   done
 fi
-for run in student-k5 student-k0 bc-k5; do
+for run in $(for K in ${KS:-5 0}; do echo student-k$K; done) bc-k5; do
   .venv/bin/bidexhd evaluate --checkpoint "$out/$run" --episodes "$episodes" --nthread 1 --no-progress \
     --out "$out/eval-$run.json"
 done
