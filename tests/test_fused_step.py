@@ -11,6 +11,7 @@ import torch
 
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.env_config import EnvConfig
+from bidexhd.sim.reward import TERM_KEYS, RewardScales
 from bidexhd.tasks.taskset import TaskSet
 from factories import knife_taskset_file
 
@@ -52,6 +53,7 @@ def assert_same_rollout(config: EnvConfig, num_envs: int = 5, steps: int = 150) 
             for term, values in reference[4]["reward_terms"].items():
                 torch.testing.assert_close(fused[4]["reward_terms"][term][side], values[side], atol=2e-4, rtol=1e-4)
         assert fused[4].keys() == reference[4].keys()
+        assert tuple(fused[4]["reward_terms"]) == tuple(reference[4]["reward_terms"]) == TERM_KEYS
         if "episode" in reference[4]:
             for key, value in reference[4]["episode"].items():
                 torch.testing.assert_close(fused[4]["episode"][key], value)
@@ -105,7 +107,9 @@ def test_the_fused_step_matches_the_torch_step_through_stages_metrics_and_resets
 
 @pytest.mark.parametrize("changes", [
     {"use_stage1": False, "free_steps": 7}, {"use_grasp_centre": False}, {"use_bonus": False},
-    {"gate": "or", "lambda_w": 0.3}, {"quat_distance": "cosine", "align_in_stage2": False}])
+    {"gate": "or", "lambda_w": 0.3}, {"quat_distance": "cosine", "align_in_stage2": False},
+    {"scales": RewardScales(appro=2.0, lift=0.0, bonus=3.0, track=0.5)},
+    {"scales": RewardScales(contact=1.5), "contact_distance": 0.3}])
 def test_the_fused_step_follows_every_reward_switch(changes):
     assert_same_rollout(loose_config(**changes), num_envs=3, steps=60)
 
@@ -113,3 +117,19 @@ def test_the_fused_step_follows_every_reward_switch(changes):
 def test_the_fused_step_without_targets_in_the_observation():
     config = dataclasses.replace(loose_config(), include_targets=False)
     assert_same_rollout(config, num_envs=2, steps=30)
+
+
+def test_the_kernels_state_views_share_the_trackers_storage():
+    """The fused step advances StageTracker and EpisodeMetrics through their public numpy views, in place: writes
+    reach the tensors, and resets keep the storage the views point to."""
+    from bidexhd.sim.metrics import EpisodeMetrics
+    from bidexhd.sim.stages import StageTracker
+
+    stages, metrics = StageTracker(3), EpisodeMetrics(3, thresholds=(0.05, 0.1))
+    views = {**stages.numpy_views(), **{f"m.{k}": v for k, v in metrics.numpy_views().items()}}
+    views["step"][1], views["stage2"][2], views["m.hits"][1, 0] = 5, True, 4
+    assert stages.step.tolist() == [0, 5, 0] and stages.stage2.tolist() == [False, False, True]
+    assert metrics.hits[1].tolist() == [4, 0, 0] and views["m.eps"].tolist() == pytest.approx([0.05, 0.1])
+    stages.reset(torch.tensor([1, 2]))
+    metrics.finish(torch.tensor([0]))
+    assert views["step"].tolist() == [0, 0, 0] and not views["stage2"].any() and views["m.hits"].sum() == 0

@@ -5,7 +5,7 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from bidexhd.sim.reward import RewardConfig, quat_angle, side_reward
+from bidexhd.sim.reward import RewardConfig, RewardScales, quat_angle, side_reward
 
 DEVICES = ["cpu", pytest.param("cuda", marks=pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA"))]
 Q90Z = (math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4))  # 90° about z, w-x-y-z
@@ -61,7 +61,7 @@ def test_lift_position_part_is_clipped_at_zero_but_the_quaternion_penalty_stays(
 
 
 def test_weights_enter_linearly():
-    config = RewardConfig(w_r=1.0, w_t=10.0, w_1=2.0, w_2=3.0, w_3=4.0, w_4=5.0, w_q=0.0)
+    config = RewardConfig(w_r=1.0, w_t=10.0, w_q=0.0, scales=RewardScales(appro=2.0, lift=3.0, bonus=4.0, track=5.0))
     out = side_reward(config, **scene())
     r_appro, r_lift, r_bonus, r_track = -0.1 - 1.0 * 0.3, 0.75, 1 / 1.05, math.exp(-10.0 * 0.1)
     assert value(out, "r_appro") == pytest.approx(r_appro)
@@ -213,3 +213,32 @@ def test_batched_shapes_devices_and_independence(device):
     for i in range(n):  # every env is scored on its own rows only
         single = side_reward(RewardConfig(gate="or"), **{k: v[i:i + 1] for k, v in inputs.items()})
         torch.testing.assert_close(single["r_total"], out["r_total"][i:i + 1])
+
+
+def test_the_contact_term_pays_a_palm_at_the_grasp_centre_with_its_own_weight():
+    """r_contact (one TERMS entry and its scale): 1 while the palm is within contact_distance of the grasp centre,
+    paid like r_align; weight 0 by default, so the default total does not change."""
+    from bidexhd.sim.env_config import EnvConfig, apply_overrides
+
+    default = side_reward(RewardConfig(), **scene())  # the wrist is 0.1 m from the centre
+    near = RewardConfig(contact_distance=0.125)
+    assert value(default, "r_contact") == 0.0 and value(side_reward(near, **scene()), "r_contact") == 1.0
+    assert value(side_reward(near, **scene()), "r_total") == value(default, "r_total")  # weight 0
+    weighted = apply_overrides(EnvConfig(), {"reward.scales.contact": "2", "reward.contact_distance": "0.125"}).reward
+    out = side_reward(weighted, **scene())
+    assert value(out, "r_align") == pytest.approx(value(default, "r_align") + 2.0)
+    assert value(out, "r_total") == pytest.approx(value(default, "r_total") + 2.0)
+    weighted.use_stage1 = False
+    assert value(side_reward(weighted, **scene()), "r_contact") == 0.0  # a stage-1 term
+
+
+def test_the_kernel_parameters_are_generated_from_every_config_field():
+    from dataclasses import fields
+
+    from bidexhd.sim.reward import TERMS, kernel_params
+
+    params = kernel_params(RewardConfig(gate="or", quat_distance="cosine", scales=RewardScales(lift=2.5)))
+    assert params._fields == tuple(f.name for f in fields(RewardConfig))
+    assert (params.gate, params.quat_distance) == (1, 1) and params.scales[[t.name for t in TERMS].index("lift")] == 2.5
+    with pytest.raises(ValueError, match=r"RewardConfig\.gate 'xor' is not one of and, or"):
+        kernel_params(RewardConfig(gate="xor"))

@@ -18,7 +18,7 @@ from bidexhd.algorithms.train_teacher import resume_config, train_teacher
 from bidexhd.cli.main import build_parser, main
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.utils.overrides import parse_override
-from factories import benchmark_taskset_file, read_metrics_rows
+from factories import read_metrics_rows, suite_taskset_file
 
 GROUP = ("pour", "vessel", "vessel")
 
@@ -26,7 +26,7 @@ GROUP = ("pour", "vessel", "vessel")
 @functools.cache
 def tiny_taskset_file() -> Path:
     """Four pour pairs: two Train tasks, the others Test (comb or new, as their tools and objects fall)."""
-    return benchmark_taskset_file(GROUP, 4, min_group_size_for_test=4, train_fraction=0.5)
+    return suite_taskset_file(GROUP, 4, min_group_size_for_test=4, train_fraction=0.5)
 
 
 def tiny_config(**changes) -> TeacherConfig:
@@ -179,6 +179,8 @@ def test_env_overrides_and_their_errors():
     assert (env.episode_length, env.reward.gate, env.include_targets, env.seed) == (50, "or", False, 7)
     with pytest.raises(ValueError, match="no such field"):
         TeacherConfig(env_overrides={"reward.nope": 1}).env_config()
+    paper_names = TeacherConfig(env_overrides={"reward.w_1": 0.25, "reward.w_4": 2}).env_config().reward.scales
+    assert (paper_names.appro, paper_names.lift, paper_names.track) == (0.25, 1.0, 2.0)
     with pytest.raises(ValueError, match="algo"):
         TeacherConfig(algo="sac")
 
