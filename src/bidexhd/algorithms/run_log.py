@@ -27,11 +27,15 @@ class EpisodeStats:
         self.episodes = 0
 
     def add(self, episode: dict[str, torch.Tensor] | None) -> None:
+        """Finished episodes from the env's info; those that began from a reference state (`reference_start`) are
+        left out: r1/r2 measure episodes from the task's true initial state."""
         if not episode:
             return
+        keep = ~episode["reference_start"] if "reference_start" in episode else None
         for key in self.keys:
-            self.values[key].extend(episode[key].tolist())
-        self.episodes += len(episode[self.keys[0]])
+            values = episode[key] if keep is None else episode[key][keep]
+            self.values[key].extend(values.tolist())
+        self.episodes += len(episode[self.keys[0]]) if keep is None else int(keep.sum())
 
     def means(self) -> dict[str, float]:
         """NaN until an episode has finished: 'no data yet', not 'zero success'."""

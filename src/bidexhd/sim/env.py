@@ -78,8 +78,10 @@ class BimanualEnv:
             raise ValueError(f"EnvConfig.action_mode '{self.config.action_mode}' is not one of "
                              f"{', '.join(ACTION_MODES)}")
         residual = self.config.action_mode == "residual"
+        self._residual_mode = residual
+        needs_reference = residual or self.config.reference_start_share > 0 or self.config.track_start_share > 0
         scenes = (build_scenes(taskset, self.config.scene, self.tasks[:num_envs])  # only tasks some env runs
-                  if self.backend == "cpu" or residual else None)
+                  if self.backend == "cpu" or needs_reference else None)
         if self.backend == "warp":
             from bidexhd.sim.physics_warp import warp_physics  # Warp is an optional extra
 
@@ -106,12 +108,15 @@ class BimanualEnv:
         self.reference, self.reference_next = None, np.zeros((num_envs, 2 * ACTION_SIZE), np.float32)
         self.residual = np.zeros((num_envs, 2 * ACTION_SIZE), np.float32)
         self._residual_scale = np.zeros(2 * ACTION_SIZE, np.float32)  # read by joint_controls in residual mode only
-        if residual:
+        self._has_reference = np.zeros(num_envs, np.bool_)
+        if needs_reference:
             self._build_reference(taskset, scenes)
         self.prev_action = torch.zeros(2 * num_envs, ACTION_SIZE, device=self.device)
         self.targets = torch.zeros(num_envs, 2 * ACTION_SIZE)
         self.initial_obj_pos = torch.zeros(2 * num_envs, 3, device=self.device)
         self.episode_step = torch.zeros(num_envs, dtype=torch.long, device=self.device)
+        self._reference_started = np.zeros(num_envs, np.bool_)
+        """Whether an env's current episode began from a reference state (the training log leaves those out)."""
         self.blowups = 0
         self.control_steps = 0
         """Control steps this env has taken since training began (a resumed run sets it): the assist's clock."""
@@ -129,7 +134,8 @@ class BimanualEnv:
         self._fused = FusedPostStep(self) if fused else None
 
     def _build_reference(self, taskset: TaskSet, scenes) -> None:
-        """Residual mode: every env's reference joints, its next targets and the episode limits they need."""
+        """Every env's reference joints (residual mode and reference-state starts); in residual mode also its next
+        targets and the episode limits they need."""
         tasks = self.tasks[: self.num_envs]
         references = [reference_hands(taskset, task, scene, self.config.reference)
                       for task, scene in zip(tasks, scenes, strict=True)]
@@ -137,10 +143,13 @@ class BimanualEnv:
         self.reference = build_reference_tensors(references, initial, self.num_envs, self.device)
         for task_id, reason in self.reference.missing.items():
             print(f"warning: task {task_id} has no reference hand trajectory ({reason}); its reference holds the "
-                  "initial pose")
-        self._fit_episodes(self.reference.stage1_length)
-        self._update_reference_next()
-        self._residual_scale = residual_scales(self.config.residual_scale, self.scene.config.embodiment)
+                  "initial pose" + ("" if self._residual_mode else " and it never starts from a reference state"))
+        self._has_reference = np.array([tasks[i % len(tasks)].task_id not in self.reference.missing
+                                        for i in range(self.num_envs)])
+        if self._residual_mode:
+            self._fit_episodes(self.reference.stage1_length)
+            self._update_reference_next()
+            self._residual_scale = residual_scales(self.config.residual_scale, self.scene.config.embodiment)
 
     def _fit_episodes(self, stage1_steps: Tensor | int) -> None:
         """Raise the envs' time-outs where their task needs more (no tracked segment is cut by the time-out)."""
@@ -217,6 +226,7 @@ class BimanualEnv:
             ids = torch.nonzero((terminated | truncated)[:, 0]).flatten()
             info["episode"] = {k: v.cpu() for k, v in self.metrics.finish(ids).items()}
             info["episode"]["task_index"] = self.task_data.task_index[ids].cpu()
+            info["episode"]["reference_start"] = torch.from_numpy(self._reference_started[ids.cpu().numpy()])
             self._reset_envs(ids.cpu().numpy())
         rewards = {s: terms["r_total"][s][:, None] for s in SIDES}
         return (self._observations(), rewards, dict.fromkeys(SIDES, terminated), dict.fromkeys(SIDES, truncated),
@@ -274,17 +284,44 @@ class BimanualEnv:
             qpos[:, adr : adr + 2] += self._rng.uniform(-self.config.object_noise, self.config.object_noise,
                                                         size=(len(env_ids), 2))
         frames = np.zeros(len(env_ids), dtype=np.int64)
-        if self.reference is not None and self.config.reference_start_share > 0:
-            chosen = self._rng.random(len(env_ids)) < self.config.reference_start_share
-            frames[chosen] = np.floor(self._rng.random(int(chosen.sum()))
-                                      * self.reference.start_frames[env_ids[chosen]]).astype(np.int64)
+        track_rows = np.full(len(env_ids), -1, dtype=np.int64)
+        if self.reference is not None:
+            share1, share2 = self.config.reference_start_share, self.config.track_start_share
+            draw = self._rng.random(len(env_ids))
+            first = draw < share1
+            frames[first] = np.floor(self._rng.random(int(first.sum()))
+                                     * self.reference.start_frames[env_ids[first]]).astype(np.int64)
+            second = ~first & (draw < share1 + share2) & self._has_reference[env_ids]
+            if second.any():
+                track_rows[second] = self._pose_on_track(env_ids[second], qpos, np.flatnonzero(second))
             posed = np.flatnonzero(frames)
             if posed.size:  # hands at their reference frame (left rows env, right rows env + N), objects untouched
-                envs, at = (torch.as_tensor(a, device=self.device) for a in (env_ids[posed], frames[posed]))
-                joints = torch.cat([self.reference.stage1[envs, at], self.reference.stage1[envs + self.num_envs, at]],
-                                   dim=1)
-                qpos[np.ix_(posed, self._qpos_index.cpu().numpy())] = joints.cpu().numpy()
-        self._restart(env_ids, qpos, frames)
+                self._pose_hands(qpos, posed, self.reference.stage1, env_ids[posed], frames[posed])
+        self._restart(env_ids, qpos, frames, track_rows)
+
+    def _pose_hands(self, qpos: np.ndarray, at: np.ndarray, reference: Tensor, envs: np.ndarray,
+                    rows: np.ndarray) -> None:
+        """qpos[at]'s hand joints from row `rows` of the reference (stage1 or track) of `envs`."""
+        envs_t, rows_t = (torch.as_tensor(a, device=self.device) for a in (envs, rows))
+        joints = torch.cat([reference[envs_t, rows_t], reference[envs_t + self.num_envs, rows_t]], dim=1)
+        qpos[np.ix_(at, self._qpos_index.cpu().numpy())] = joints.cpu().numpy()
+
+    def _pose_on_track(self, envs: np.ndarray, qpos: np.ndarray, at: np.ndarray) -> np.ndarray:
+        """Reference-state starts inside stage 2: pick a control step j of each env's tracked segment, pose qpos[at]'s
+        hands from the reference's tracked row j and both objects at the demonstration's pose of index ⌈j / f⌉;
+        returns j."""
+        data = self.task_data
+        length, f = data.track_length.cpu().numpy()[envs], data.tracking_frequency.cpu().numpy()[envs]
+        steps = np.maximum((length - 1) * f, 1)
+        j = np.floor(self._rng.random(len(envs)) * steps).astype(np.int64)
+        rows = np.minimum(j, self.reference.track_length.cpu().numpy()[envs] - 1)
+        self._pose_hands(qpos, at, self.reference.track, envs, rows)
+        index = np.minimum(-(-j // f), length - 1)
+        for side, adr in enumerate(self._object_qpos):
+            stacked = envs + side * self.num_envs
+            qpos[at, adr : adr + 3] = data.track_pos.cpu().numpy()[stacked, index]
+            qpos[at, adr + 3 : adr + 7] = data.track_quat.cpu().numpy()[stacked, index]
+        return j
 
     def restart_from(self, env_ids: np.ndarray, qpos: np.ndarray) -> dict[str, Tensor]:
         """Restart envs from full MuJoCo qpos rows instead of the scene's start (a replayed demonstration's first
@@ -292,9 +329,11 @@ class BimanualEnv:
         self._restart(np.asarray(env_ids), np.asarray(qpos, dtype=np.float64))
         return self._observations()
 
-    def _restart(self, env_ids: np.ndarray, qpos: np.ndarray, frames: np.ndarray | None = None) -> None:
+    def _restart(self, env_ids: np.ndarray, qpos: np.ndarray, frames: np.ndarray | None = None,
+                 track_rows: np.ndarray | None = None) -> None:
         """Restart envs from qpos rows; `frames` (reference-state starts) sets their stage-1 clock and episode
-        step to that reference frame, so the reference plays on from it."""
+        step to that reference frame, so the reference plays on from it; `track_rows` ≥ 0 (starts inside stage 2)
+        puts an env in stage 2 that many control steps after its switch."""
         self.physics.set_state(env_ids, qpos)
         ids = torch.as_tensor(env_ids, dtype=torch.long, device=self.device)
         rows = torch.cat([ids, ids + self.num_envs])
@@ -312,11 +351,29 @@ class BimanualEnv:
             self.episode_step[ids] = start
         else:
             self.episode_step[ids] = 0
+        tracked = np.zeros(len(env_ids), np.bool_) if track_rows is None else track_rows >= 0
+        if tracked.any():
+            self._start_tracking(env_ids[tracked], track_rows[tracked])
+        self._reference_started[env_ids] = tracked | (frames > 0 if frames is not None else False)
         self._quantities = None
         if self._fused is not None:
             self._fused.invalidate()  # its next run writes the reference targets too
-        elif self.reference is not None:
+        elif self._residual_mode:
             self._update_reference_next()
+
+    def _start_tracking(self, env_ids: np.ndarray, rows: np.ndarray) -> None:
+        """Put envs in stage 2, `rows` control steps after a switch at step 0; their lift and approach terms keep
+        measuring from the task's true start pose, not from the posed one."""
+        ids = torch.as_tensor(env_ids, dtype=torch.long, device=self.device)
+        st = self.stages  # in place: the fused kernel holds views of these tensors
+        st.step[ids] = torch.as_tensor(rows, dtype=torch.long, device=self.device)
+        st.reach_step[ids] = 0
+        st.consecutive[ids] = self.config.u
+        st.stage2[ids] = True
+        start = self._initial_qpos[env_ids]
+        self.initial_obj_pos[torch.cat([ids, ids + self.num_envs])] = torch.as_tensor(
+            np.concatenate([start[:, adr : adr + 3] for adr in self._object_qpos]), dtype=torch.float32,
+            device=self.device)
 
     def _read(self) -> dict[str, Tensor]:
         """Both sides' joint and sensor quantities as stacked (2N, ·) tensors."""
@@ -345,11 +402,11 @@ class BimanualEnv:
             return self._fused.run(advance=True, blown=blown)
         self.episode_step += 1
         terms = self._rewards(self._read())
-        terminated = (self.stages.finished(self.task_data.track_length) | self._fell()
+        terminated = (self.stages.finished(self.task_data.track_length) | self._fell() | self._off_track()
                       | torch.as_tensor(blown, device=self.device))
         truncated = (self.episode_step >= self.episode_limit) & ~terminated
         by_side = {k: self._split(v) for k, v in terms.items() if k.startswith("r_")}
-        if self.reference is not None:
+        if self._residual_mode:
             self._update_reference_next()
         return by_side, terminated[:, None], truncated[:, None], bool((terminated | truncated).any())
 
@@ -373,6 +430,16 @@ class BimanualEnv:
                             data.track_length, data.tracking_frequency)
         return terms
 
+    def _off_track(self) -> Tensor:
+        """(N,) bool: tracking, and an object is farther than `track_termination` from its target (0: never)."""
+        limit = self.config.track_termination
+        if limit <= 0:
+            return torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
+        index = _both_sides(self.stages.tracking_index(self.task_data.track_length))
+        target = self.task_data.track_pos[self._rows, index]
+        far = torch.linalg.vector_norm(self._quantities["obj_pos"] - target, dim=1) > limit
+        return self.stages.stage2 & (far[: self.num_envs] | far[self.num_envs :])
+
     def _fell(self) -> Tensor:
         """An object fell below the table top, or flew out of reach (the public code's 0.85 m rule, measured
         from the workspace centre): without the second test a flung object makes r_appro unbounded."""
@@ -393,7 +460,7 @@ class BimanualEnv:
             tracked = self.task_data.track_pos[self._rows, index]
             extra = {"grasp_centre": q["centre"], "stage2": stage2,
                      "reference": torch.where(stage2[:, None], tracked, self.task_data.reference_pos)}
-        if self.reference is not None:
+        if self._residual_mode:
             st = self.stages
             scaled = [2.0 * (reference_joints(self.reference, st.step, st.reach_step, st.stage2, ahead)
                              - self._low_rows) / self._span_rows - 1.0 for ahead in (0, 1)]

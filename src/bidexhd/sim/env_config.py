@@ -37,9 +37,20 @@ class EnvConfig:
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
     """Residual mode: how the reference hand trajectories are built (cached by task content)."""
     reference_start_share: float = 0.0
-    """Residual mode, training only: the share of resets that start at a random frame of the approach or grasp
-    segment (hands posed from the reference, objects at their start pose, the stage-1 clock at that frame).
-    Evaluation always starts from the task's true initial state (`without_training_aids` sets this to 0)."""
+    """Training only, any action mode: the share of resets that start at a random frame of the reference's
+    approach or grasp segment (hands posed from the reference, objects at their start pose, the stage-1 clock at
+    that frame). Evaluation always starts from the task's true initial state (`without_training_aids` sets this to
+    0), and the training log's r1/r2 count only episodes that did too."""
+    track_start_share: float = 0.0
+    """Training only, any action mode: the share of resets that start inside stage 2, at a random frame of the
+    tracked segment: hands posed from the reference's tracked rows, both objects at the demonstration's pose of
+    that frame, the tracking clock at that frame (ManipTrans starts every training episode so). The teacher then
+    practises the whole path, not only its first frames. Tasks without a reference never start so. The two shares
+    are fractions of all resets and add up to at most 1; evaluation never starts so."""
+    track_termination: float = 0.0
+    """Training only: in stage 2 an episode ends (terminated) once either object is farther than this (m) from its
+    tracking target, so the batch spends no steps on a lost path (the peers' early termination); 0 disables it.
+    Evaluation never terminates so (`without_training_aids`)."""
     assist: AssistConfig = field(default_factory=AssistConfig)
     """Training only: weaker gravity and more friction at first, going linearly to the true physics
     (sim/physics_assist.py; e.g. --env assist.gravity=0 --env assist.friction=3 --env assist.steps=15000). Off by
@@ -99,7 +110,12 @@ class EnvConfig:
 
     def __post_init__(self) -> None:
         self.assist.__post_init__()
-        check_number(self, "reference_start_share", minimum=0, maximum=1)
+        for name in ("reference_start_share", "track_start_share"):
+            check_number(self, name, minimum=0, maximum=1)
+        check_number(self, "track_termination", minimum=0)
+        if self.reference_start_share + self.track_start_share > 1:
+            raise ArgumentError("EnvConfig", "track_start_share", "reference_start_share + track_start_share must be "
+                                f"at most 1, got {self.reference_start_share} + {self.track_start_share}")
         check_counts(self, ("episode_length", "u", "max_objects"))
         check_count(self, "f", optional=True)
         check_counts(self, ("episode_margin", "seed"), minimum=0)
@@ -115,9 +131,11 @@ class EnvConfig:
 
 
 def without_training_aids(config: EnvConfig, **changes: Any) -> EnvConfig:
-    """A copy that starts every episode from the task's true initial state in the true physics: no
-    reference-state starts, no physics assist. Evaluation, the baselines and the students run this."""
-    return replace(config, reference_start_share=0.0, assist=AssistConfig(), **changes)
+    """A copy that starts every episode from the task's true initial state in the true physics and runs it to the
+    end: no reference-state starts, no early termination off the track, no physics assist. Evaluation, the
+    baselines and the students run this."""
+    return replace(config, reference_start_share=0.0, track_start_share=0.0, track_termination=0.0,
+                   assist=AssistConfig(), **changes)
 
 
 # The paper's names of the term weights (Table 3), the fields they were before the named terms: run directories

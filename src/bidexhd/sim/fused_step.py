@@ -79,6 +79,7 @@ class StepParams(NamedTuple):
     workspace_x: float
     workspace_y: float
     include_targets: bool
+    track_termination: float  # 0: stage 2 never ends off the track
     residual: bool  # residual action mode: observe the reference joints and write the next targets' reference
 
 
@@ -142,7 +143,8 @@ class Outputs(NamedTuple):
     quantities: np.ndarray  # (2N, QUANTITY_SIZE) float32
     observations: np.ndarray  # (2N, observation size) float32
     terms: np.ndarray  # (2, len(TERM_KEYS), N) float32: side, term, env
-    terminated: np.ndarray  # (N, 1) bool: the tracked segment is finished, an object is lost or the physics blew up
+    terminated: np.ndarray  # (N, 1) bool: the tracked segment is finished, an object is lost (or off the track) or the
+    # physics blew up
     truncated: np.ndarray  # (N, 1) bool: the episode ran out of time
 
 
@@ -302,6 +304,15 @@ def _lost(p, q, row) -> bool:
 
 
 @numba.njit(cache=True)
+def _off_track(p, q, row, task, index) -> bool:
+    """The object is farther than `track_termination` from its tracking target (BimanualEnv._off_track)."""
+    if p.track_termination <= 0.0:
+        return False
+    o, target = SENSOR_START + OBJ_POS, task.track_pos[row, index]
+    return _distance(q[row, o], q[row, o + 1], q[row, o + 2], target[0], target[1], target[2]) > p.track_termination
+
+
+@numba.njit(cache=True)
 def _raw_index(st, task, env) -> int:
     offset = max(st.step[env] - st.reach_step[env], 0)
     return (offset + task.frequency[env] - 1) // task.frequency[env]
@@ -393,7 +404,8 @@ def post_step(advance, state, sensors, p, lay, task, st, me, prev_action, out, b
             row = side * n + env
             if advance:
                 _reward_row(p, out.quantities, row, task, d_ref[side], stage2, index, out.terms)
-                lost = lost or _lost(p, out.quantities, row)
+                lost = lost or _lost(p, out.quantities, row) or (stage2 and _off_track(p, out.quantities, row, task,
+                                                                                         index))
             _observe_row(p, out.quantities, row, task, stage2, index, prev_action, out.observations)
         if p.residual:
             _write_reference(reference, st, env, n, lay, out.observations)
@@ -442,7 +454,8 @@ def params_from_config(config, table_height: float, workspace_centre: tuple[floa
         velocity_scale=float(config.velocity_scale), table_height=float(table_height),
         fall_depth=float(config.fall_depth), max_object_distance=float(config.max_object_distance),
         workspace_x=float(workspace_centre[0]), workspace_y=float(workspace_centre[1]),
-        include_targets=bool(config.include_targets), residual=config.action_mode == "residual")
+        include_targets=bool(config.include_targets), track_termination=float(config.track_termination),
+        residual=config.action_mode == "residual")
 
 
 def _drop_stale_cache() -> None:

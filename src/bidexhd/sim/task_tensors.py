@@ -30,6 +30,7 @@ class TaskTensors:
     reference_pos: Tensor  # (2N, 3) x̂_0: demo pose at the reference timestep
     reference_quat: Tensor  # (2N, 4)
     track_pos: Tensor  # (2N, Lmax, 3) tracked segment, padded with its last frame
+    track_quat: Tensor  # (2N, Lmax, 4) its orientations (only reference-state starts inside stage 2 read them)
     identifier: Tensor  # (2N,) long id of the side's object in the task set
 
 
@@ -43,8 +44,8 @@ def build_task_tensors(tasks: Sequence[Task], num_envs: int, frequencies: Sequen
     def tensor(values, dtype=torch.float32) -> Tensor:
         return torch.as_tensor(np.asarray(values), dtype=dtype, device=device)
 
-    def padded_track(task: Task, role: str) -> np.ndarray:
-        track = task.tracked(f"{role}_pos")
+    def padded_track(task: Task, role: str, quantity: str = "pos") -> np.ndarray:
+        track = task.tracked(f"{role}_{quantity}")
         return np.concatenate([track, np.repeat(track[-1:], lmax - len(track), 0)])
 
     return TaskTensors(
@@ -56,6 +57,7 @@ def build_task_tensors(tasks: Sequence[Task], num_envs: int, frequencies: Sequen
         reference_pos=tensor([t.trajectory[f"{r}_pos"][t.reference] for t, r in rows]),
         reference_quat=tensor([t.trajectory[f"{r}_quat"][t.reference] for t, r in rows]),
         track_pos=tensor([padded_track(t, r) for t, r in rows]),
+        track_quat=tensor([padded_track(t, r, "quat") for t, r in rows]),
         identifier=tensor([identifiers[getattr(t, f"{r}_mesh")] for t, r in rows], torch.long),
     )
 

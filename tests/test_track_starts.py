@@ -1,0 +1,166 @@
+"""Training aids along the tracked path: reference-state starts inside stage 2 (`track_start_share`), early termination
+off the track (`track_termination`), and the training log that leaves reference-started episodes out."""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+import numpy as np
+import pytest
+import torch
+
+from bidexhd.algorithms.run_log import EpisodeStats
+from bidexhd.errors import ArgumentError
+from bidexhd.sim.env import BimanualEnv
+from bidexhd.sim.env_config import EnvConfig, without_training_aids
+from bidexhd.tasks.taskset import TaskSet
+from factories import knife_taskset_file
+
+
+@functools.cache
+def taskset() -> TaskSet:
+    """Two knife pairs of (lift, utensil, shape): all Train."""
+    return TaskSet.load(knife_taskset_file(2))
+
+
+def make_env(num_envs: int = 4, **changes) -> BimanualEnv:
+    config = EnvConfig(object_noise=0.0, seed=3, **changes)
+    return BimanualEnv(taskset(), num_envs, nthread=1, config=config, tasks=taskset().tasks)
+
+
+def hold_actions(env: BimanualEnv) -> dict[str, torch.Tensor]:
+    """Absolute actions whose joint targets are the current ones: the hands hold their pose."""
+    scaled = (2 * (env.targets - env._low) / (env._high - env._low) - 1).clamp(-1, 1)
+    return {"left": scaled[:, :22], "right": scaled[:, 22:]}
+
+
+@pytest.mark.parametrize("mode", ["absolute", "residual"])
+def test_track_starts_pose_hands_and_objects_on_the_tracked_path(mode):
+    env = make_env(track_start_share=1.0, action_mode=mode)
+    try:
+        env.reset(seed=1)
+        st, data, ref, n = env.stages, env.task_data, env.reference, env.num_envs
+        assert st.stage2.all() and (st.reach_step == 0).all()
+        qpos = env.physics.qpos
+        rows_seen = set()
+        for i in range(n):
+            j = int(st.step[i])
+            f, length = int(data.tracking_frequency[i]), int(data.track_length[i])
+            assert 0 <= j < (length - 1) * f
+            rows_seen.add(j)
+            row = min(j, int(ref.track_length[i]) - 1)
+            expected = np.concatenate([ref.track[i, row].numpy(), ref.track[i + n, row].numpy()])
+            np.testing.assert_allclose(qpos[i, env._qpos_index.numpy()], expected, atol=1e-5)
+            index = min(-(-j // f), length - 1)
+            assert int(st.tracking_index(data.track_length)[i]) == index  # the clock and the pose agree
+            for side, adr in enumerate(env._object_qpos):
+                np.testing.assert_allclose(qpos[i, adr:adr + 3], data.track_pos[i + side * n, index].numpy(),
+                                           atol=1e-6)
+                np.testing.assert_allclose(qpos[i, adr + 3:adr + 7], data.track_quat[i + side * n, index].numpy(),
+                                           atol=1e-6)
+        assert len(rows_seen) > 1, "every env started at the same frame"
+        # the lift and approach terms measure from the task's true start, not from the posed objects
+        start = torch.as_tensor(np.concatenate([env._initial_qpos[:, adr:adr + 3] for adr in env._object_qpos]),
+                                dtype=torch.float32)
+        torch.testing.assert_close(env.initial_obj_pos, start)
+        assert env._reference_started.all()
+    finally:
+        env.close()
+
+
+def test_reference_started_episodes_are_flagged_and_left_out_of_the_training_log():
+    env = make_env(num_envs=6, track_start_share=0.5, track_termination=0.05)
+    stats = EpisodeStats(env.metrics.keys())
+    flagged = total = 0
+    try:
+        env.reset(seed=2)
+        started = env._reference_started.copy()
+        assert 0 < started.sum() < env.num_envs
+        for _ in range(60):
+            _, _, _, _, info = env.step(hold_actions(env))
+            if "episode" in info:
+                episode = info["episode"]
+                flagged += int(episode["reference_start"].sum())
+                total += len(episode["reference_start"])
+                stats.add(episode)
+        assert flagged > 0 and total > flagged
+        assert stats.episodes == total - flagged
+        assert all(len(values) == total - flagged for values in stats.values.values())
+    finally:
+        env.close()
+
+
+def test_track_termination_ends_tracking_episodes_whose_object_left_the_path():
+    """A hold policy started on the path loses it (the path moves on); with the termination those episodes end
+    early, terminated, and never while the env is still in stage 1."""
+    lengths = {}
+    for limit in (0.0, 0.02):
+        env = make_env(num_envs=4, track_start_share=1.0, track_termination=limit)
+        try:
+            env.reset(seed=4)
+            ended = np.zeros(env.num_envs, np.int64)
+            for step in range(1, 80):
+                was_tracking = env.stages.stage2.clone()
+                _, _, terminated, truncated, _ = env.step(hold_actions(env))
+                done = (terminated["left"] | truncated["left"])[:, 0]
+                if limit > 0:
+                    assert not (terminated["left"][:, 0] & ~was_tracking & ~env.stages.stage2).any()
+                first = done.numpy() & (ended == 0)
+                ended[first] = step
+            lengths[limit] = ended
+        finally:
+            env.close()
+    # the same starts (same seed): the terminating env ends each of them no later, and some strictly earlier
+    free, cut = lengths[0.0], lengths[0.02]
+    assert (cut > 0).all()
+    assert ((cut <= free) | (free == 0)).all() and ((cut < free) | (free == 0)).any()
+
+
+def test_fused_and_torch_steps_agree_with_track_starts_and_termination():
+    config = dict(track_start_share=0.6, reference_start_share=0.2, track_termination=0.04)
+    envs = [make_env(num_envs=3, fused_cpu_step=fused, **config) for fused in (True, False)]
+    try:
+        first = [env.reset(seed=5)[0] for env in envs]
+        torch.testing.assert_close(first[0]["left"], first[1]["left"], atol=2e-5, rtol=1e-5)
+        generator = torch.Generator().manual_seed(2)
+        ended = 0
+        for step in range(50):
+            actions = {s: torch.rand(3, 22, generator=generator) * 2 - 1 for s in ("left", "right")}
+            out = [env.step(actions) for env in envs]
+            for k in range(4):
+                for side in ("left", "right"):
+                    torch.testing.assert_close(out[0][k][side], out[1][k][side], atol=2e-4, rtol=1e-4,
+                                               msg=lambda m, t=step, o=k: f"step {t} output {o}: {m}")
+            if "episode" in out[1][4]:
+                for key, value in out[1][4]["episode"].items():
+                    torch.testing.assert_close(out[0][4]["episode"][key], value)
+                ended += len(value)
+            for name in ("step", "reach_step", "stage2"):
+                assert torch.equal(getattr(envs[0].stages, name), getattr(envs[1].stages, name)), (step, name)
+        assert ended > 0
+    finally:
+        for env in envs:
+            env.close()
+
+
+def test_reference_starts_work_in_absolute_mode_and_evaluation_drops_every_aid():
+    env = make_env(reference_start_share=1.0)
+    try:
+        env.reset(seed=5)
+        assert env.reference is not None and (env.stages.step > 0).any()  # hands posed, clock advanced
+        plain = make_env()
+        assert env.observation_size == plain.observation_size  # no reference joints observed
+        plain.close()
+    finally:
+        env.close()
+    config = EnvConfig(reference_start_share=0.3, track_start_share=0.4, track_termination=0.1)
+    clean = without_training_aids(config)
+    assert (clean.reference_start_share, clean.track_start_share, clean.track_termination) == (0.0, 0.0, 0.0)
+
+
+def test_start_shares_above_one_are_refused_with_the_field():
+    with pytest.raises(ArgumentError, match="track_start_share"):
+        EnvConfig(reference_start_share=0.6, track_start_share=0.5)
+    with pytest.raises(ArgumentError, match="track_termination"):
+        dataclasses.replace(EnvConfig(), track_termination=-1.0)
