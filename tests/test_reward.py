@@ -242,3 +242,20 @@ def test_the_kernel_parameters_are_generated_from_every_config_field():
     assert (params.gate, params.quat_distance) == (1, 1) and params.scales[[t.name for t in TERMS].index("lift")] == 2.5
     with pytest.raises(ValueError, match=r"RewardConfig\.gate 'xor' is not one of and, or"):
         kernel_params(RewardConfig(gate="xor"))
+
+
+def test_align_to_track_measures_lift_and_bonus_against_the_tracking_target_in_stage_2_only():
+    config = RewardConfig(align_to_track=True)
+    # the object sits on its tracking target, turned like it: full r_pos, no quaternion penalty, the bonus at 0
+    out = side_reward(config, **scene(object_pos=t((0, 0, 0.25)), track_quat=t((1, 0, 0, 0))))
+    assert value(out, "r_lift") == pytest.approx(1.0)
+    assert value(out, "r_bonus") == pytest.approx(1.0)
+    assert value(out, "d_ref") == pytest.approx(0.0)
+    # in stage 1 the option changes nothing: x̂_0 and q̂_0 as in the paper
+    stage1 = dict(stage2=torch.tensor([False]), track_quat=t((1, 0, 0, 0)))
+    paper = side_reward(RewardConfig(), **scene(**stage1))
+    ours = side_reward(config, **scene(**stage1))
+    for key in ("r_lift", "r_bonus", "r_align", "d_ref", "d_quat"):
+        assert value(ours, key) == pytest.approx(value(paper, key)), key
+    with pytest.raises(ValueError, match="track_quat"):
+        side_reward(config, **scene())

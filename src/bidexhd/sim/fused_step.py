@@ -98,6 +98,7 @@ class TaskArrays(NamedTuple):
     reference_pos: np.ndarray  # (2N, 3)
     reference_quat: np.ndarray  # (2N, 4)
     track_pos: np.ndarray  # (2N, L, 3)
+    track_quat: np.ndarray  # (2N, L, 4)
     track_length: np.ndarray  # (N,) int64
     frequency: np.ndarray  # (N,) int64
     identifier: np.ndarray  # (2N,) int64
@@ -273,10 +274,14 @@ def _reward_row(p, q, row, task, d_ref, stage2, index, terms):
     ref = task.reference_pos[row]
     init = task.initial_pos[row]
     d_init = _distance(init[0], init[1], init[2], ref[0], ref[1], ref[2])
-    angle = _quat_angle(q[row, s + OBJ_QUAT : s + OBJ_QUAT + QUAT_SIZE], task.reference_quat[row])
-    d_quat = 1.0 - math.cos(angle) if r.quat_distance == QUAT_COSINE else angle
     target = task.track_pos[row, index]
     d_track = _distance(ox, oy, oz, target[0], target[1], target[2])
+    to_track = r.align_to_track and stage2
+    if to_track:
+        d_ref = d_track
+    aim = task.track_quat[row, index] if to_track else task.reference_quat[row]
+    angle = _quat_angle(q[row, s + OBJ_QUAT : s + OBJ_QUAT + QUAT_SIZE], aim)
+    d_quat = 1.0 - math.cos(angle) if r.quat_distance == QUAT_COSINE else angle
     paid = (r.align_in_stage2 or not stage2) and r.use_stage1
     inputs = RewardInputs(d_wrist, d_tips, d_ref, d_init, d_quat, d_track, paid, gate and paid,
                           d_ref <= r.eps_succ and paid and r.use_bonus, stage2)

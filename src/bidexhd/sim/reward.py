@@ -102,6 +102,11 @@ class RewardConfig:
     """False = the "w/o bonus" ablation: r_bonus is zero (the stage switch still uses the ε_succ test)."""
     align_in_stage2: bool = True
     """Keep paying r_align in stage 2 (paper). False pays it only before the switch."""
+    align_to_track: bool = False
+    """Stage 2: r_lift and r_bonus measure the object against its current tracking target x̂_i (position and
+    orientation) instead of x̂_0, so the alignment terms follow the path rather than pull the object back to where
+    it started (ours, not in the paper: False, the default, is the paper's reward). The stage switch and r1 still
+    test x̂_0."""
     contact_distance: float = 0.05
     """r_contact is paid while the palm (wrist site) is within this distance (m) of the grasp centre."""
 
@@ -127,11 +132,11 @@ class RewardInputs(NamedTuple):
     d_tips: Tensor
     """Σ_tips ‖x_ft − g‖."""
     d_ref: Tensor
-    """‖x − x̂_0‖: object to its first reference position."""
+    """‖x − x̂_0‖: object to its first reference position (‖x − x̂_i‖ in stage 2 with `align_to_track`)."""
     d_init: Tensor
     """‖x_0 − x̂_0‖: the object's initial position to its first reference position."""
     d_quat: Tensor
-    """D_quat(q, q̂_0)."""
+    """D_quat(q, q̂_0) (D_quat(q, q̂_i) in stage 2 with `align_to_track`)."""
     d_track: Tensor
     """‖x − x̂_i‖: object to its current tracking target."""
     stage1: Tensor
@@ -219,12 +224,12 @@ def scale_values(config: RewardConfig) -> tuple[float, ...]:
 def side_reward(config: RewardConfig, *, wrist_pos: Tensor, fingertip_pos: Tensor, grasp_centre: Tensor,
                 object_pos: Tensor, object_quat: Tensor, reference_pos: Tensor, reference_quat: Tensor,
                 initial_pos: Tensor, track_target: Tensor, stage2: Tensor,
-                geometric_centre: Tensor | None = None) -> dict[str, Tensor]:
+                geometric_centre: Tensor | None = None, track_quat: Tensor | None = None) -> dict[str, Tensor]:
     """Reward terms of one side for N envs.
 
     Shapes: wrist_pos, grasp_centre, geometric_centre, object_pos, reference_pos (x̂_0), initial_pos (x_0)
-    and track_target (x̂_i) (N, 3); fingertip_pos (N, m, 3); object_quat and reference_quat (N, 4) w-x-y-z;
-    stage2 (N,) bool. Every returned tensor has shape (N,).
+    and track_target (x̂_i) (N, 3); fingertip_pos (N, m, 3); object_quat, reference_quat and track_quat (q̂_i,
+    needed with `align_to_track`) (N, 4) w-x-y-z; stage2 (N,) bool. Every returned tensor has shape (N,).
     """
     c = config
     if c.use_grasp_centre:
@@ -239,14 +244,19 @@ def side_reward(config: RewardConfig, *, wrist_pos: Tensor, fingertip_pos: Tenso
     near_wrist, near_tips = d_wrist <= c.lambda_w, d_tips <= c.lambda_ft
     gate = near_wrist & near_tips if c.gate == "and" else near_wrist | near_tips
 
+    stage2 = stage2.to(torch.bool)
+    d_track = torch.linalg.vector_norm(object_pos - track_target, dim=-1)
     d_ref = torch.linalg.vector_norm(object_pos - reference_pos, dim=-1)
     d_init = torch.linalg.vector_norm(initial_pos - reference_pos, dim=-1)
+    if c.align_to_track:
+        if track_quat is None:
+            raise ValueError("align_to_track=True needs track_quat")
+        d_ref = torch.where(stage2, d_track, d_ref)
+        reference_quat = torch.where(stage2[:, None], track_quat, reference_quat)
     angle = quat_angle(object_quat, reference_quat)
     d_quat = angle if c.quat_distance == "angle" else 1 - torch.cos(angle)
     within_succ = d_ref <= c.eps_succ
-    d_track = torch.linalg.vector_norm(object_pos - track_target, dim=-1)
 
-    stage2 = stage2.to(torch.bool)
     paid = ~stage2 if not c.align_in_stage2 else torch.ones_like(stage2)
     paid = paid & c.use_stage1
     inputs = RewardInputs(d_wrist=d_wrist, d_tips=d_tips, d_ref=d_ref, d_init=d_init, d_quat=d_quat, d_track=d_track,
