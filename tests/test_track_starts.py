@@ -164,3 +164,55 @@ def test_start_shares_above_one_are_refused_with_the_field():
         EnvConfig(reference_start_share=0.6, track_start_share=0.5)
     with pytest.raises(ArgumentError, match="track_termination"):
         dataclasses.replace(EnvConfig(), track_termination=-1.0)
+
+
+def test_track_feedforward_carries_the_wrist_targets_along_the_reference_in_stage_2():
+    env = make_env(num_envs=3, track_start_share=1.0, track_feedforward=True, fused_cpu_step=False)
+    try:
+        env.reset(seed=6)
+        ref, n = env.reference, env.num_envs
+        assert torch.equal(env.feedforward_origin, env.stages.step)
+        origin = env.stages.step.clone()
+        actions = hold_actions(env)  # constant actions: the policy's own targets stand still
+        for _ in range(3):
+            _, targets, ctrl = env.controls(actions)
+            expected = env.reference_next
+            assert np.abs(expected).sum() > 0 and not expected[:, 6:22].any() and not expected[:, 28:].any()
+            low, high = env._low_np, env._low_np + env._span_np
+            np.testing.assert_allclose(ctrl[:, env._actuators], np.clip(targets.numpy() + expected, low, high),
+                                       atol=1e-6)
+            for i in range(n):
+                if not env.stages.stage2[i]:
+                    continue
+                row = min(int(env.stages.step[i]) + 1, int(ref.track_length[i]) - 1)
+                start = int(origin[i])
+                moved = torch.cat([ref.track[i, row, :6] - ref.track[i, start, :6],
+                                   ref.track[i + n, row, :6] - ref.track[i + n, start, :6]])
+                np.testing.assert_allclose(expected[i, np.r_[0:6, 22:28]], moved.numpy(), atol=1e-6)
+            env.step(actions)
+            actions = hold_actions(env)
+    finally:
+        env.close()
+    with pytest.raises(ArgumentError, match="track_feedforward"):
+        EnvConfig(action_mode="residual", track_feedforward=True)
+
+
+def test_fused_and_torch_steps_agree_with_track_feedforward():
+    config = dict(track_start_share=0.5, track_feedforward=True)
+    envs = [make_env(num_envs=3, fused_cpu_step=fused, **config) for fused in (True, False)]
+    try:
+        first = [env.reset(seed=7)[0] for env in envs]
+        torch.testing.assert_close(first[0]["left"], first[1]["left"], atol=2e-5, rtol=1e-5)
+        np.testing.assert_allclose(envs[0].reference_next, envs[1].reference_next)
+        generator = torch.Generator().manual_seed(3)
+        for step in range(40):
+            actions = {s: torch.rand(3, 22, generator=generator) * 2 - 1 for s in ("left", "right")}
+            out = [env.step(actions) for env in envs]
+            for side in ("left", "right"):
+                torch.testing.assert_close(out[0][0][side], out[1][0][side], atol=2e-4, rtol=1e-4,
+                                           msg=lambda m, t=step: f"step {t}: {m}")
+            np.testing.assert_allclose(envs[0].reference_next, envs[1].reference_next, atol=1e-6)
+        assert np.abs(envs[1].reference_next).sum() > 0
+    finally:
+        for env in envs:
+            env.close()

@@ -36,7 +36,13 @@ from bidexhd.sim.observation_layout import size as layout_size
 from bidexhd.sim.observations import side_observation
 from bidexhd.sim.physics import BatchedPhysics
 from bidexhd.sim.reference_hands import reference_hands
-from bidexhd.sim.reference_tensors import build_reference_tensors, needed_steps, reference_joints, residual_scales
+from bidexhd.sim.reference_tensors import (
+    build_reference_tensors,
+    feedforward_displacement,
+    needed_steps,
+    reference_joints,
+    residual_scales,
+)
 from bidexhd.sim.reward import side_reward
 from bidexhd.sim.scene import build_scenes
 from bidexhd.sim.stages import StageTracker, tracking_frequency
@@ -78,8 +84,9 @@ class BimanualEnv:
             raise ValueError(f"EnvConfig.action_mode '{self.config.action_mode}' is not one of "
                              f"{', '.join(ACTION_MODES)}")
         residual = self.config.action_mode == "residual"
-        self._residual_mode = residual
-        needs_reference = residual or self.config.reference_start_share > 0 or self.config.track_start_share > 0
+        self._residual_mode, self._feedforward = residual, self.config.track_feedforward
+        needs_reference = (residual or self._feedforward or self.config.reference_start_share > 0
+                           or self.config.track_start_share > 0)
         scenes = (build_scenes(taskset, self.config.scene, self.tasks[:num_envs])  # only tasks some env runs
                   if self.backend == "cpu" or needs_reference else None)
         if self.backend == "warp":
@@ -106,6 +113,11 @@ class BimanualEnv:
         if self.config.approach_steps is not None and not residual:
             self._fit_episodes(self.config.approach_steps)
         self.reference, self.reference_next = None, np.zeros((num_envs, 2 * ACTION_SIZE), np.float32)
+        """The reference part of the next control's joint targets: residual mode's reference joints, or with
+        `track_feedforward` the wrist displacement since tracking began (zeros otherwise)."""
+        self.feedforward_origin = torch.zeros(num_envs, dtype=torch.long, device=self.device)
+        """`track_feedforward`: the tracked reference row the displacement is measured from (0; j after a start
+        inside stage 2 at row j)."""
         self.residual = np.zeros((num_envs, 2 * ACTION_SIZE), np.float32)
         self._residual_scale = np.zeros(2 * ACTION_SIZE, np.float32)  # read by joint_controls in residual mode only
         self._has_reference = np.zeros(num_envs, np.bool_)
@@ -148,8 +160,9 @@ class BimanualEnv:
                                         for i in range(self.num_envs)])
         if self._residual_mode:
             self._fit_episodes(self.reference.stage1_length)
-            self._update_reference_next()
             self._residual_scale = residual_scales(self.config.residual_scale, self.scene.config.embodiment)
+        if self._residual_mode or self._feedforward:
+            self._update_reference_next()
 
     def _fit_episodes(self, stage1_steps: Tensor | int) -> None:
         """Raise the envs' time-outs where their task needs more (no tracked segment is cut by the time-out)."""
@@ -163,9 +176,15 @@ class BimanualEnv:
         return int(self.episode_limit.max())
 
     def _update_reference_next(self) -> None:
-        """Torch path of residual mode: the reference the next control step's residual is added to."""
+        """Torch path of `reference_next`: residual mode's reference for the next control step, or the feedforward
+        displacement (reference_tensors.feedforward_displacement)."""
         st = self.stages
-        rows = reference_joints(self.reference, st.step, st.reach_step, st.stage2, ahead=1).cpu().numpy()
+        if self._residual_mode:
+            rows = reference_joints(self.reference, st.step, st.reach_step, st.stage2, ahead=1)
+        else:
+            rows = feedforward_displacement(self.reference, st.step, st.reach_step, st.stage2,
+                                            self.feedforward_origin)
+        rows = rows.cpu().numpy()
         self.reference_next[:] = np.concatenate([rows[: self.num_envs], rows[self.num_envs :]], axis=1)
 
     def _build_indices(self) -> None:
@@ -343,6 +362,7 @@ class BimanualEnv:
         self.prev_action[rows] = 0.0
         self.targets[ids.cpu()] = torch.as_tensor(qpos[:, self._qpos_index.cpu().numpy()], dtype=torch.float32)
         self.stages.reset(ids)
+        self.feedforward_origin[ids] = 0
         self.metrics.reset(ids)  # no-op after `finish`; restart_from and reset need it
         self.residual[env_ids] = 0.0
         if frames is not None and frames.any():
@@ -358,7 +378,7 @@ class BimanualEnv:
         self._quantities = None
         if self._fused is not None:
             self._fused.invalidate()  # its next run writes the reference targets too
-        elif self._residual_mode:
+        elif self._residual_mode or self._feedforward:
             self._update_reference_next()
 
     def _start_tracking(self, env_ids: np.ndarray, rows: np.ndarray) -> None:
@@ -370,6 +390,7 @@ class BimanualEnv:
         st.reach_step[ids] = 0
         st.consecutive[ids] = self.config.u
         st.stage2[ids] = True
+        self.feedforward_origin[ids] = st.step[ids]  # in place, like the stages: the kernel views it
         start = self._initial_qpos[env_ids]
         self.initial_obj_pos[torch.cat([ids, ids + self.num_envs])] = torch.as_tensor(
             np.concatenate([start[:, adr : adr + 3] for adr in self._object_qpos]), dtype=torch.float32,
@@ -406,7 +427,7 @@ class BimanualEnv:
                       | torch.as_tensor(blown, device=self.device))
         truncated = (self.episode_step >= self.episode_limit) & ~terminated
         by_side = {k: self._split(v) for k, v in terms.items() if k.startswith("r_")}
-        if self._residual_mode:
+        if self._residual_mode or self._feedforward:
             self._update_reference_next()
         return by_side, terminated[:, None], truncated[:, None], bool((terminated | truncated).any())
 

@@ -34,6 +34,13 @@ class EnvConfig:
     """Residual mode: joint offset at action ±1 for a wrist slide (m), a wrist hinge or arm joint (rad) and a
     finger joint (rad); the peers use 3–10 cm, 0.03–1 rad and 0.15–0.33 rad (notes/demo-guided-control.md).
     The offset is smoothed like absolute targets (`hand_smoothing`, `wrist_smoothing`); the reference is not."""
+    track_feedforward: bool = False
+    """Absolute and delta modes (ours, not in the paper): in stage 2 the wrist (or arm) targets are the policy's
+    smoothed targets plus the reference's wrist displacement since tracking began, so a constant action carries
+    the grasped objects along the human's motion and the policy corrects around it (DexTrack's cumulative
+    residual). Without it the moving average makes a wrist target lag a moving path by (1 − s) / s steps
+    (`wrist_smoothing` s = 0.1: 9 steps, ~15 cm on the fast GRAB paths). Stage 1 is unchanged; the reference is
+    built for it (a task without one gets no displacement)."""
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
     """Residual mode: how the reference hand trajectories are built (cached by task content)."""
     reference_start_share: float = 0.0
@@ -113,6 +120,9 @@ class EnvConfig:
         for name in ("reference_start_share", "track_start_share"):
             check_number(self, name, minimum=0, maximum=1)
         check_number(self, "track_termination", minimum=0)
+        if self.track_feedforward and self.action_mode == "residual":
+            raise ArgumentError("EnvConfig", "track_feedforward", "residual mode follows the reference already; "
+                                "track_feedforward is for the absolute and delta modes")
         if self.reference_start_share + self.track_start_share > 1:
             raise ArgumentError("EnvConfig", "track_start_share", "reference_start_share + track_start_share must be "
                                 f"at most 1, got {self.reference_start_share} + {self.track_start_share}")

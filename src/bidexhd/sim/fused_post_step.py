@@ -35,12 +35,13 @@ class FusedPostStep:
         if env.reference is not None:
             r = env.reference
             self.reference = kernel.ReferenceArrays(r.stage1.numpy(), r.stage1_length.numpy(), r.track.numpy(),
-                                                    r.track_length.numpy(), env.reference_next)
+                                                    r.track_length.numpy(), env.reference_next,
+                                                    env.feedforward_origin.numpy())
         else:
             placeholder = np.zeros((2 * n, 1, kernel.JOINTS), np.float32)
             lengths = np.ones(n, np.int64)
             self.reference = kernel.ReferenceArrays(placeholder, lengths, placeholder, lengths,
-                                                    np.zeros((n, 2 * kernel.JOINTS), np.float32))
+                                                    np.zeros((n, 2 * kernel.JOINTS), np.float32), np.zeros(n, np.int64))
         self._episode_limit = env.episode_limit.numpy()
         self._shapes = (2 * n, env.observation_size, n)
         self._episode_step, self._no_blow_up = env.episode_step.numpy(), np.zeros(n, np.bool_)

@@ -50,6 +50,7 @@ SENSORS = size(SENSOR_BLOCKS)
 PALM, TIPS = SENSOR_OFFSETS["palm_pos"], SENSOR_OFFSETS["tip0_pos"]
 OBJ_POS, OBJ_QUAT = SENSOR_OFFSETS["obj_pos"], SENSOR_OFFSETS["obj_quat"]
 QUAT_SIZE = dict(SENSOR_BLOCKS)["obj_quat"]
+WRIST_DOF = leap_constants.WRIST_DOF
 # columns of a quantities row: scaled joints | joint velocities | the sensor blocks | the (grasp) centre
 QUANTITY_SIZE = 2 * JOINTS + SENSORS + 3
 SENSOR_START, CENTRE_START = 2 * JOINTS, 2 * JOINTS + SENSORS
@@ -80,6 +81,7 @@ class StepParams(NamedTuple):
     workspace_y: float
     include_targets: bool
     track_termination: float  # 0: stage 2 never ends off the track
+    feedforward: bool  # track_feedforward: write the wrist displacement of the next control step
     residual: bool  # residual action mode: observe the reference joints and write the next targets' reference
 
 
@@ -113,7 +115,9 @@ class ReferenceArrays(NamedTuple):
     stage1_length: np.ndarray  # (N,) int64
     track: np.ndarray  # (2N, L2, 22) float32
     track_length: np.ndarray  # (N,) int64
-    next: np.ndarray  # (N, 44) float32, written: the reference the next control step's residual is added to
+    next: np.ndarray  # (N, 44) float32, written: the reference the next control step's residual is added to, or
+    # the feedforward displacement
+    origin: np.ndarray  # (N,) int64: the tracked row the feedforward displacement is measured from
 
 
 class StageArrays(NamedTuple):
@@ -202,7 +206,9 @@ def joint_controls(left, right, previous, low, span, smoothing, mode, delta_scal
     actions stacked by side (2N, 22). Absolute: the target moves `smoothing` of the way from `previous` to the
     commanded joint value; delta: it moves by action × delta_scale × range, inside the range; residual: the offset
     `residual` (N, 44, updated in place) moves `smoothing` of the way to action × residual_scale and the target is
-    reference + offset, inside the range. Float32 arithmetic throughout, whichever backend steps the physics next."""
+    reference + offset, inside the range. In the absolute and delta modes a nonzero `reference` (the feedforward
+    displacement, EnvConfig.track_feedforward) is added to the control, inside the range, while `targets` keep the
+    smoothed policy targets. Float32 arithmetic throughout, whichever backend steps the physics next."""
     n, one, half = left.shape[0], np.float32(1.0), np.float32(0.5)
     for i in range(n):
         for c in range(2 * JOINTS):
@@ -217,6 +223,8 @@ def joint_controls(left, right, previous, low, span, smoothing, mode, delta_scal
                 residual[i, c] = offset
                 target = min(max(reference[i, c] + offset, low[c]), low[c] + span[c])
             action[i, c], targets[i, c], stacked[side * n + i, j] = a, target, a
+            if mode != RESIDUAL and reference[i, c] != 0:
+                target = min(max(target + reference[i, c], low[c]), low[c] + span[c])
             ctrl[i, actuators[c]] = target
 
 
@@ -348,6 +356,19 @@ def _write_reference(ref, st, env, n, lay, obs):
 
 
 @numba.njit(cache=True)
+def _write_feedforward(ref, st, env, n):
+    """track_feedforward: env `env`'s wrist displacement from its origin row to the next control step's tracked row
+    (reference_tensors.feedforward_displacement)."""
+    ahead = _reference_row(ref, st, env, n, 1)
+    origin = min(ref.origin[env], ref.track_length[env] - 1)
+    for side in range(2):
+        row = side * n + env
+        for j in range(JOINTS):
+            moved = st.stage2[env] and j < WRIST_DOF
+            ref.next[env, side * JOINTS + j] = ref.track[row, ahead, j] - ref.track[row, origin, j] if moved else 0.0
+
+
+@numba.njit(cache=True)
 def _observe_row(p, q, row, task, stage2, index, prev_action, obs):
     """One row of observations.side_observation: the quantities, one-hot id, previous action, targets (the
     reference block of the residual mode is `_write_reference`'s)."""
@@ -414,6 +435,8 @@ def post_step(advance, state, sensors, p, lay, task, st, me, prev_action, out, b
             _observe_row(p, out.quantities, row, task, stage2, index, prev_action, out.observations)
         if p.residual:
             _write_reference(reference, st, env, n, lay, out.observations)
+        elif p.feedforward:
+            _write_feedforward(reference, st, env, n)
         if advance:
             episode_step[env] += 1
             out.terminated[env, 0] = (stage2 and raw >= last) or lost or blown[env]
@@ -460,7 +483,7 @@ def params_from_config(config, table_height: float, workspace_centre: tuple[floa
         fall_depth=float(config.fall_depth), max_object_distance=float(config.max_object_distance),
         workspace_x=float(workspace_centre[0]), workspace_y=float(workspace_centre[1]),
         include_targets=bool(config.include_targets), track_termination=float(config.track_termination),
-        residual=config.action_mode == "residual")
+        feedforward=bool(config.track_feedforward), residual=config.action_mode == "residual")
 
 
 def _drop_stale_cache() -> None:

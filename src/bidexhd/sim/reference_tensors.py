@@ -72,6 +72,20 @@ def reference_joints(ref: ReferenceTensors, step: Tensor, reach_step: Tensor, st
     return torch.where(both(stage2)[:, None], second, first)
 
 
+def feedforward_displacement(ref: ReferenceTensors, step: Tensor, reach_step: Tensor, stage2: Tensor,
+                             origin: Tensor) -> Tensor:
+    """(2N, 22) `track_feedforward`'s addition to the next control step's joint targets: in stage 2 the wrist (or
+    arm) joints' reference displacement from tracked row `origin` (N,) to the next control step's row; zero in stage 1
+    and on the fingers."""
+    rows = torch.arange(ref.track.shape[0], device=step.device)
+    both = lambda x: torch.cat((x, x))  # noqa: E731
+    start = torch.minimum(origin, ref.track_length - 1)
+    moved = reference_joints(ref, step, reach_step, stage2, ahead=1) - ref.track[rows, both(start)]
+    wrist = torch.zeros(moved.shape[1], dtype=torch.bool, device=step.device)
+    wrist[:WRIST_DOF] = True
+    return torch.where(both(stage2)[:, None] & wrist, moved, torch.zeros_like(moved))
+
+
 def needed_steps(stage1_steps: Tensor | int, frequency: Tensor, track_length: Tensor, u: int) -> Tensor:
     """(N,) control steps an env's episode needs: stage 1 (the reference's, in residual mode), the u-step hold,
     the tracked segment at the tracking clock."""
