@@ -27,7 +27,8 @@ class FusedPostStep:
         local = data.grasp_centre_local if env.config.reward.use_grasp_centre else data.geometric_centre_local
         self.task = kernel.TaskArrays(
             centre_local=local.numpy(), reference_pos=data.reference_pos.numpy(),
-            reference_quat=data.reference_quat.numpy(), track_pos=data.track_pos.numpy(), track_quat=data.track_quat.numpy(),
+            reference_quat=data.reference_quat.numpy(), track_pos=data.track_pos.numpy(),
+            track_quat=data.track_quat.numpy(),
             track_length=data.track_length.numpy(), frequency=data.tracking_frequency.numpy(),
             identifier=data.identifier.numpy(), initial_pos=env.initial_obj_pos.numpy())
         self.stages = kernel.StageArrays(**env.stages.numpy_views())
