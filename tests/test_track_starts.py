@@ -13,7 +13,7 @@ import torch
 from bidexhd.algorithms.run_log import EpisodeStats
 from bidexhd.errors import ArgumentError
 from bidexhd.sim.env import BimanualEnv
-from bidexhd.sim.env_config import EnvConfig, without_training_aids
+from bidexhd.sim.env_config import EnvConfig, action_label, without_training_aids
 from bidexhd.tasks.taskset import TaskSet
 from factories import knife_taskset_file
 
@@ -216,3 +216,11 @@ def test_fused_and_torch_steps_agree_with_track_feedforward():
     finally:
         for env in envs:
             env.close()
+
+
+def test_evaluation_files_name_the_feedforward_as_its_own_action_mode():
+    from bidexhd.report.rows import MODES
+
+    assert action_label(EnvConfig()) == "absolute" and action_label(EnvConfig(action_mode="residual")) == "residual"
+    label = action_label(EnvConfig(track_feedforward=True))
+    assert label == "absolute+feedforward" and label not in MODES  # no paper row shows it as the paper's teacher

@@ -49,7 +49,7 @@ from bidexhd.algorithms.run_log import metric_keys
 from bidexhd.algorithms.teacher_config import TeacherConfig
 from bidexhd.algorithms.teacher_pool import TeacherPool, TeacherRun
 from bidexhd.sim.env import BimanualEnv
-from bidexhd.sim.env_config import without_training_aids
+from bidexhd.sim.env_config import action_label, without_training_aids
 from bidexhd.tasks.fingerprint import taskset_fingerprint
 from bidexhd.tasks.taskset import SPLITS, Task, TaskSet
 
@@ -82,8 +82,9 @@ def evaluate_teacher(path: Path, payload: dict[str, Any], *, taskset: str | Path
                                      env_config.thresholds, episodes, f"group {list(config.group)}")
     return {"schema_version": SCHEMA_VERSION, "policy": "teacher", "checkpoint": str(path),
             "iteration": payload["iteration"], "env_steps": payload["env_steps"], "group": list(config.group),
-            "algo": config.algo, "ablation": config.ablation, "action_mode": env_config.action_mode,
-            "taskset": taskset_path, "taskset_fingerprint": taskset_fingerprint(taskset_path),
+            "algo": config.algo, "ablation": config.ablation, "action_mode": action_label(env_config),
+            "tracking_f": env_config.f, "taskset": taskset_path,
+            "taskset_fingerprint": taskset_fingerprint(taskset_path),
             "thresholds": list(env_config.thresholds), "episodes_per_task": episodes, "deterministic": True,
             "splits": splits, "unseen": unseen}
 

@@ -148,6 +148,12 @@ def without_training_aids(config: EnvConfig, **changes: Any) -> EnvConfig:
                    assist=AssistConfig(), **changes)
 
 
+def action_label(config: EnvConfig) -> str:
+    """The action mode as evaluation files name it: the mode, with "+feedforward" where `track_feedforward` changes
+    what the actions mean (the report then gives it no paper row)."""
+    return config.action_mode + ("+feedforward" if config.track_feedforward else "")
+
+
 # The paper's names of the term weights (Table 3), the fields they were before the named terms: run directories
 # and commands written with them keep working.
 PAPER_WEIGHT_KEYS = {"reward.w_1": "reward.scales.appro", "reward.w_2": "reward.scales.lift",
