@@ -71,3 +71,30 @@ def read_metrics_rows(run_dir: Path) -> list[dict]:
     """A run directory's metrics.csv, one dict of strings per iteration."""
     with (Path(run_dir) / "metrics.csv").open() as f:
         return list(csv.DictReader(f))
+
+
+def assert_fused_matches_torch(envs, steps: int, seed: int, generator_seed: int, outputs: int = 1) -> list:
+    """Reset a fused and a torch `BimanualEnv` (in that order) alike and step them with the same random actions:
+    their first `outputs` step outputs (observations, rewards, terminated, truncated) and `reference_next` must agree
+    at every step. Returns the torch env's infos."""
+    import torch
+
+    first = [env.reset(seed=seed)[0] for env in envs]
+    torch.testing.assert_close(first[0]["left"], first[1]["left"], atol=2e-5, rtol=1e-5)
+    np.testing.assert_allclose(envs[0].reference_next, envs[1].reference_next)
+    generator, infos = torch.Generator().manual_seed(generator_seed), []
+    for step in range(steps):
+        actions = {s: torch.rand(envs[0].num_envs, 22, generator=generator) * 2 - 1 for s in ("left", "right")}
+        out = [env.step(actions) for env in envs]
+        for k in range(outputs):
+            for side in ("left", "right"):
+                torch.testing.assert_close(out[0][k][side], out[1][k][side], atol=2e-4, rtol=1e-4,
+                                           msg=lambda m, t=step, o=k: f"step {t} output {o}: {m}")
+        np.testing.assert_allclose(envs[0].reference_next, envs[1].reference_next, atol=1e-6)
+        if "episode" in out[1][4]:
+            for key, value in out[1][4]["episode"].items():
+                torch.testing.assert_close(out[0][4]["episode"][key], value)
+        for name in ("step", "reach_step", "stage2"):
+            assert torch.equal(getattr(envs[0].stages, name), getattr(envs[1].stages, name)), (step, name)
+        infos.append(out[1][4])
+    return infos

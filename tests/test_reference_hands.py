@@ -19,7 +19,7 @@ from bidexhd.sim.env_config import EnvConfig
 from bidexhd.sim.scene import build_scenes
 from bidexhd.tasks.taskset import TaskSet
 from bidexhd.utils.rotations import quat_distance
-from factories import knife_taskset_file
+from factories import assert_fused_matches_torch, knife_taskset_file
 
 
 @functools.cache
@@ -163,16 +163,7 @@ def test_zero_residual_targets_are_the_reference_and_episodes_fit_the_reference(
 def test_residual_mode_fused_and_torch_steps_agree():
     envs = [residual_env(fused_cpu_step=fused, reference_start_share=0.5) for fused in (True, False)]
     try:
-        first = [env.reset(seed=3)[0] for env in envs]
-        torch.testing.assert_close(first[0]["left"], first[1]["left"])
-        generator = torch.Generator().manual_seed(1)
-        for step in range(60):
-            actions = {s: torch.rand(2, 22, generator=generator) * 2 - 1 for s in ("left", "right")}
-            out = [env.step(actions) for env in envs]
-            for side in ("left", "right"):
-                torch.testing.assert_close(out[0][0][side], out[1][0][side], atol=2e-4, rtol=1e-4,
-                                           msg=lambda m, t=step: f"step {t}: {m}")
-            np.testing.assert_allclose(envs[0].reference_next, envs[1].reference_next)
+        assert_fused_matches_torch(envs, steps=60, seed=3, generator_seed=1)
     finally:
         for env in envs:
             env.close()

@@ -15,7 +15,7 @@ from bidexhd.errors import ArgumentError
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.env_config import EnvConfig, action_label, without_training_aids
 from bidexhd.tasks.taskset import TaskSet
-from factories import knife_taskset_file
+from factories import assert_fused_matches_torch, knife_taskset_file
 
 
 @functools.cache
@@ -121,24 +121,8 @@ def test_fused_and_torch_steps_agree_with_track_starts_and_termination():
     config = dict(track_start_share=0.6, reference_start_share=0.2, track_termination=0.04)
     envs = [make_env(num_envs=3, fused_cpu_step=fused, **config) for fused in (True, False)]
     try:
-        first = [env.reset(seed=5)[0] for env in envs]
-        torch.testing.assert_close(first[0]["left"], first[1]["left"], atol=2e-5, rtol=1e-5)
-        generator = torch.Generator().manual_seed(2)
-        ended = 0
-        for step in range(50):
-            actions = {s: torch.rand(3, 22, generator=generator) * 2 - 1 for s in ("left", "right")}
-            out = [env.step(actions) for env in envs]
-            for k in range(4):
-                for side in ("left", "right"):
-                    torch.testing.assert_close(out[0][k][side], out[1][k][side], atol=2e-4, rtol=1e-4,
-                                               msg=lambda m, t=step, o=k: f"step {t} output {o}: {m}")
-            if "episode" in out[1][4]:
-                for key, value in out[1][4]["episode"].items():
-                    torch.testing.assert_close(out[0][4]["episode"][key], value)
-                ended += len(value)
-            for name in ("step", "reach_step", "stage2"):
-                assert torch.equal(getattr(envs[0].stages, name), getattr(envs[1].stages, name)), (step, name)
-        assert ended > 0
+        infos = assert_fused_matches_torch(envs, steps=50, seed=5, generator_seed=2, outputs=4)
+        assert sum(len(info["episode"]["task_index"]) for info in infos if "episode" in info) > 0
     finally:
         for env in envs:
             env.close()
@@ -198,20 +182,10 @@ def test_track_feedforward_carries_the_wrist_targets_along_the_reference_in_stag
 
 
 def test_fused_and_torch_steps_agree_with_track_feedforward():
-    config = dict(track_start_share=0.5, track_feedforward=True)
-    envs = [make_env(num_envs=3, fused_cpu_step=fused, **config) for fused in (True, False)]
+    envs = [make_env(num_envs=3, fused_cpu_step=fused, track_start_share=0.5, track_feedforward=True)
+            for fused in (True, False)]
     try:
-        first = [env.reset(seed=7)[0] for env in envs]
-        torch.testing.assert_close(first[0]["left"], first[1]["left"], atol=2e-5, rtol=1e-5)
-        np.testing.assert_allclose(envs[0].reference_next, envs[1].reference_next)
-        generator = torch.Generator().manual_seed(3)
-        for step in range(40):
-            actions = {s: torch.rand(3, 22, generator=generator) * 2 - 1 for s in ("left", "right")}
-            out = [env.step(actions) for env in envs]
-            for side in ("left", "right"):
-                torch.testing.assert_close(out[0][0][side], out[1][0][side], atol=2e-4, rtol=1e-4,
-                                           msg=lambda m, t=step: f"step {t}: {m}")
-            np.testing.assert_allclose(envs[0].reference_next, envs[1].reference_next, atol=1e-6)
+        assert_fused_matches_torch(envs, steps=40, seed=7, generator_seed=3)
         assert np.abs(envs[1].reference_next).sum() > 0
     finally:
         for env in envs:
