@@ -304,8 +304,8 @@ class BimanualEnv:
                                                         size=(len(env_ids), 2))
         frames = np.zeros(len(env_ids), dtype=np.int64)
         track_rows = np.full(len(env_ids), -1, dtype=np.int64)
-        if self.reference is not None:
-            share1, share2 = self.config.reference_start_share, self.config.track_start_share
+        share1, share2 = self.config.reference_start_share, self.config.track_start_share
+        if self.reference is not None and share1 + share2 > 0:  # no draw without them: the reset noise stays as it was
             draw = self._rng.random(len(env_ids))
             first = draw < share1
             frames[first] = np.floor(self._rng.random(int(first.sum()))
