@@ -85,6 +85,7 @@ class BimanualEnv:
                              f"{', '.join(ACTION_MODES)}")
         residual = self.config.action_mode == "residual"
         self._residual_mode, self._feedforward = residual, self.config.track_feedforward
+        self._writes_reference_next = residual or self._feedforward
         needs_reference = (residual or self._feedforward or self.config.reference_start_share > 0
                            or self.config.track_start_share > 0)
         scenes = (build_scenes(taskset, self.config.scene, self.tasks[:num_envs])  # only tasks some env runs
@@ -161,7 +162,7 @@ class BimanualEnv:
         if self._residual_mode:
             self._fit_episodes(self.reference.stage1_length)
             self._residual_scale = residual_scales(self.config.residual_scale, self.scene.config.embodiment)
-        if self._residual_mode or self._feedforward:
+        if self._writes_reference_next:
             self._update_reference_next()
 
     def _fit_episodes(self, stage1_steps: Tensor | int) -> None:
@@ -335,11 +336,11 @@ class BimanualEnv:
         j = np.floor(self._rng.random(len(envs)) * steps).astype(np.int64)
         rows = np.minimum(j, self.reference.track_length.cpu().numpy()[envs] - 1)
         self._pose_hands(qpos, at, self.reference.track, envs, rows)
-        index = np.minimum(-(-j // f), length - 1)
-        for side, adr in enumerate(self._object_qpos):
-            stacked = envs + side * self.num_envs
-            qpos[at, adr : adr + 3] = data.track_pos.cpu().numpy()[stacked, index]
-            qpos[at, adr + 3 : adr + 7] = data.track_quat.cpu().numpy()[stacked, index]
+        index = torch.as_tensor(np.minimum(-(-j // f), length - 1), device=self.device)
+        for side, adr in enumerate(self._object_qpos):  # gathered on the device: only these rows come back
+            stacked = torch.as_tensor(envs + side * self.num_envs, device=self.device)
+            qpos[at, adr : adr + 3] = data.track_pos[stacked, index].cpu().numpy()
+            qpos[at, adr + 3 : adr + 7] = data.track_quat[stacked, index].cpu().numpy()
         return j
 
     def restart_from(self, env_ids: np.ndarray, qpos: np.ndarray) -> dict[str, Tensor]:
@@ -378,7 +379,7 @@ class BimanualEnv:
         self._quantities = None
         if self._fused is not None:
             self._fused.invalidate()  # its next run writes the reference targets too
-        elif self._residual_mode or self._feedforward:
+        elif self._writes_reference_next:
             self._update_reference_next()
 
     def _start_tracking(self, env_ids: np.ndarray, rows: np.ndarray) -> None:
@@ -427,7 +428,7 @@ class BimanualEnv:
                       | torch.as_tensor(blown, device=self.device))
         truncated = (self.episode_step >= self.episode_limit) & ~terminated
         by_side = {k: self._split(v) for k, v in terms.items() if k.startswith("r_")}
-        if self._residual_mode or self._feedforward:
+        if self._writes_reference_next:
             self._update_reference_next()
         return by_side, terminated[:, None], truncated[:, None], bool((terminated | truncated).any())
 
