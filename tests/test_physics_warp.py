@@ -18,6 +18,7 @@ import torch
 
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.env_config import EnvConfig
+from bidexhd.sim.physics_assist import AssistConfig
 from bidexhd.sim.scene import build_scenes
 from bidexhd.sim.scene_batched import build_batched_scene
 from bidexhd.sim.warp_config import WarpConfig
@@ -225,6 +226,34 @@ def test_residual_mode_gives_the_same_targets_and_reference_observations_on_warp
             torch.testing.assert_close(out[0][0]["right"][:, -44:], out[1][0]["right"][:, -44:].cpu(), atol=1e-5,
                                        rtol=1e-5)
         assert np.abs(envs[1].reference_next - start).max() > 0.01  # the reference really moves
+    finally:
+        for env in envs:
+            env.close()
+
+
+@pytest.mark.slow
+def test_object_controller_applies_the_same_forces_on_warp(taskset):
+    """The virtual object controller (AssistConfig.object_stiffness) on the Warp backend: from the same starts on the
+    tracked path, both backends apply the same generalised forces, and only to the objects' free joints."""
+    config = replace(CONFIG, track_start_share=1.0,
+                     assist=AssistConfig(object_stiffness=200.0, object_steps=1000))
+    envs = [BimanualEnv(taskset, NUM_ENVS, backend=backend, config=config, tasks=taskset.tasks, nthread=1)
+            for backend in ("cpu", "warp")]
+    try:
+        for env in envs:
+            env.reset(seed=0)
+        torch.testing.assert_close(envs[0].stages.step, envs[1].stages.step.cpu())
+        tracking = envs[0].stages.stage2.numpy()
+        assert tracking.any()  # a task without a reference hand trajectory never starts on the path
+        actions = {s: torch.zeros(NUM_ENVS, 22) for s in ("left", "right")}
+        for env in envs:
+            env.step(actions)
+        # the first step's forces come from the identical starts (later ones from float32 vs float64 contacts)
+        cpu, warp = envs[0].physics._qfrc, envs[1].physics.qfrc_applied.cpu().numpy()
+        np.testing.assert_allclose(warp, cpu, rtol=1e-4, atol=1e-5)
+        objects = [s.object_dof_adr + k for s in (envs[0].scene.left, envs[0].scene.right) for k in range(6)]
+        assert (np.abs(cpu[np.ix_(tracking, objects)]).sum(1) > 0).all()
+        assert not cpu[~tracking].any() and not np.delete(cpu, objects, axis=1).any()
     finally:
         for env in envs:
             env.close()

@@ -33,6 +33,7 @@ from bidexhd.sim.observation_layout import (
     policy_layout,
 )
 from bidexhd.sim.observation_layout import size as layout_size
+from bidexhd.sim.object_guide import guide_wrench
 from bidexhd.sim.observations import side_observation
 from bidexhd.sim.physics import BatchedPhysics
 from bidexhd.sim.reference_hands import reference_hands
@@ -134,6 +135,8 @@ class BimanualEnv:
         self.control_steps = 0
         """Control steps this env has taken since training began (a resumed run sets it): the assist's clock."""
         self._assist_scales = (1.0, 1.0)
+        self._guide = self._object_guide_data() if self.config.assist.guides_objects else None
+        self._guide_faded = False
         self._rng = np.random.default_rng(self.config.seed)
         self._onehot = torch.nn.functional.one_hot(self.task_data.identifier, self.config.max_objects).float()
         self.layout = policy_layout(self.config.max_objects, self.config.include_targets, residual)
@@ -238,6 +241,8 @@ class BimanualEnv:
         _, self.targets, ctrl, self.prev_action = self._controls(actions)
         self.residual = self._next_residual
         self._apply_assist()
+        if self._guide is not None:
+            self._guide_objects()
         blown = self.physics.step(ctrl)  # numpy (cpu) or a device tensor (warp)
         terms, terminated, truncated, any_done = self._post_step(blown)
         info = {"reward_terms": terms, "blowups": int(blown.sum())}
@@ -263,6 +268,54 @@ class BimanualEnv:
         if scales != self._assist_scales:
             self.physics.scale_physics(*scales)
             self._assist_scales = scales
+
+    def _object_guide_data(self) -> dict[str, Tensor]:
+        """What the object controller needs per stacked row (2N): mass, inertia tensor (body frame), gravity."""
+        sides = [getattr(self.scene, s) for s in SIDES]
+        masses, moments = zip(*(self.physics.body_inertia(s.object_body_id) for s in sides), strict=True)
+        as_float = lambda x: torch.as_tensor(np.concatenate(x), dtype=torch.float32, device=self.device)  # noqa: E731
+        gravity = torch.as_tensor(self.scene.model.opt.gravity, dtype=torch.float32, device=self.device)
+        return {"mass": as_float(masses), "inertia": as_float(moments), "gravity": gravity.clone()}
+
+    def _guide_objects(self) -> None:
+        """The virtual object controller (sim/object_guide.py): pull each tracking env's objects to their target of
+        the next control step; writes zero forces once when it has faded, then stops."""
+        scale = self.guide_scale
+        if scale <= 0 and self._guide_faded:
+            return
+        self._guide_faded = scale <= 0
+        qpos, qvel = (torch.as_tensor(x).to(self.device, torch.float32) for x in (self.physics.qpos, self.physics.qvel))
+        sides = [getattr(self.scene, s) for s in SIDES]
+
+        def stacked(x: Tensor, start: str, offset: int, size: int) -> Tensor:  # (2N, size): left rows, right rows
+            return torch.cat([x[:, getattr(s, start) + offset : getattr(s, start) + offset + size] for s in sides])
+
+        pos, quat = stacked(qpos, "object_qpos_adr", 0, 3), stacked(qpos, "object_qpos_adr", 3, 4)
+        velocity, spin = stacked(qvel, "object_dof_adr", 0, 3), stacked(qvel, "object_dof_adr", 3, 3)
+        st, data = self.stages, self.task_data
+        offset = (st.step + 1 - st.reach_step).clamp_min(0)  # the tracking clock after this step
+        last = data.track_length - 1
+        index = torch.minimum(torch.div(offset + st.f - 1, st.f, rounding_mode="floor"), last)
+        before = (index - 1).clamp_min(0)
+        index, before = _both_sides(index), _both_sides(before)
+        target = data.track_pos[self._rows, index]
+        target_velocity = ((target - data.track_pos[self._rows, before])
+                           / (_both_sides(st.f)[:, None] * self.scene.config.control_dt))
+        wrench = guide_wrench(pos=pos, quat=quat, linear_velocity=velocity, angular_velocity=spin,
+                              target_pos=target, target_quat=data.track_quat[self._rows, index],
+                              target_velocity=target_velocity, mass=self._guide["mass"],
+                              inertia=self._guide["inertia"], gravity=self._guide["gravity"] * self._assist_scales[0],
+                              scale=scale * self._stage2_rows().float(),
+                              stiffness=self.config.assist.object_stiffness, damping=self.config.assist.object_damping)
+        qfrc = torch.zeros_like(qvel)
+        for side, s in enumerate(sides):
+            qfrc[:, s.object_dof_adr : s.object_dof_adr + 6] = wrench[side * self.num_envs : (side + 1) * self.num_envs]
+        self.physics.apply_forces(qfrc if self.backend == "warp" else qfrc.cpu().numpy())
+
+    @property
+    def guide_scale(self) -> float:
+        """The object controller's strength in the last control step (0: off or faded)."""
+        return self.config.assist.object_scale(self.control_steps - 1) if self._guide is not None else 0.0
 
     @property
     def workspace_centre(self) -> tuple[float, float]:

@@ -18,6 +18,8 @@ import mujoco
 import numpy as np
 from mujoco import rollout
 
+from bidexhd.utils.rotations import quat_to_matrix
+
 STATE_SPEC = mujoco.mjtState.mjSTATE_FULLPHYSICS
 
 
@@ -31,6 +33,13 @@ class _Chunk:
     state_out: np.ndarray
     sensor_out: np.ndarray
     control: np.ndarray
+
+
+def inertia_in_body_frame(moments: np.ndarray, iquat: np.ndarray) -> np.ndarray:
+    """(..., 3, 3) inertia tensors about the centre of mass in the body frame, from MuJoCo's principal moments
+    (`body_inertia`, (..., 3)) and the principal axes' orientation (`body_iquat`, (..., 4) w-x-y-z)."""
+    axes = quat_to_matrix(iquat)
+    return axes @ (moments[..., :, None] * np.swapaxes(axes, -1, -2))
 
 
 def make_chunks(models: Sequence[mujoco.MjModel], substeps: int, nthread: int) -> list[list[_Chunk]]:
@@ -77,6 +86,8 @@ class BatchedPhysics:
         # the calling thread runs the first share itself; the pool runs the others
         self._pool = ThreadPoolExecutor(len(self.threads) - 1) if len(self.threads) > 1 else None
         self._ctrl = np.zeros((self.num_envs, first.nu))
+        self._nu, self._control_spec = first.nu, int(mujoco.mjtState.mjSTATE_CTRL)
+        self._qfrc: np.ndarray | None = None  # generalised forces held over the next steps (`apply_forces`)
         self._scratch: dict[int, mujoco.MjData] = {}  # per model, for resets
         self._base_physics = {id(m): (m.opt.gravity.copy(), m.geom_friction.copy()) for m in self.models}
 
@@ -94,9 +105,13 @@ class BatchedPhysics:
 
     def _run(self, chunks: list[_Chunk]) -> None:
         for chunk in chunks:
-            chunk.control[:] = self._ctrl[chunk.env_ids, None, :]  # skip_checks wants every substep's control
-            rollout.rollout(chunk.models, chunk.data, self.state[chunk.env_ids], chunk.control, nstep=self.substeps,
-                            state=chunk.state_out, sensordata=chunk.sensor_out, skip_checks=True)
+            # skip_checks wants every substep's control
+            chunk.control[:, :, : self._nu] = self._ctrl[chunk.env_ids, None, :]
+            if self._qfrc is not None:
+                chunk.control[:, :, self._nu :] = self._qfrc[chunk.env_ids, None, :]
+            rollout.rollout(chunk.models, chunk.data, self.state[chunk.env_ids], chunk.control,
+                            control_spec=self._control_spec, nstep=self.substeps, state=chunk.state_out,
+                            sensordata=chunk.sensor_out, skip_checks=True)
             self.state[chunk.env_ids] = chunk.state_out[:, -1]
             self.sensordata[chunk.env_ids] = chunk.sensor_out[:, -1]
 
@@ -113,6 +128,22 @@ class BatchedPhysics:
         went_back = self.state[:, 0] < time_before + 0.5 * self.substeps * self.timestep
         too_fast = np.abs(np.nan_to_num(self.qvel, nan=np.inf)).max(axis=1) > self.max_qvel
         return ~finite | went_back | too_fast
+
+    def apply_forces(self, qfrc: np.ndarray) -> None:
+        """Generalised forces (num_envs, nv) that every substep of the following steps applies (qfrc_applied; the
+        training's object controller); rollout then reads them as part of each step's control."""
+        if self._qfrc is None:
+            self._qfrc = np.zeros((self.num_envs, self.models[0].nv))
+            self._control_spec |= int(mujoco.mjtState.mjSTATE_QFRC_APPLIED)
+            for chunk in (c for chunks in self.threads for c in chunks):
+                chunk.control = np.zeros((*chunk.control.shape[:2], self._nu + self._qfrc.shape[1]))
+        self._qfrc[:] = qfrc
+
+    def body_inertia(self, body_id: int) -> tuple[np.ndarray, np.ndarray]:
+        """(mass (num_envs,), inertia tensor in the body frame (num_envs, 3, 3)) of one body in every world."""
+        return (np.array([m.body_mass[body_id] for m in self.models]),
+                inertia_in_body_frame(np.stack([m.body_inertia[body_id] for m in self.models]),
+                                      np.stack([m.body_iquat[body_id] for m in self.models])))
 
     def scale_physics(self, gravity: float, friction: float) -> None:
         """Gravity and every geom's friction at these multiples of the compiled model's (the training assist)."""

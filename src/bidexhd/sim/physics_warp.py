@@ -26,6 +26,7 @@ import warp as wp
 from torch import Tensor
 
 from bidexhd.sim.env_config import EnvConfig
+from bidexhd.sim.physics import inertia_in_body_frame
 from bidexhd.sim.scene import Scene
 from bidexhd.sim.scene_batched import ROLES, BatchedScene, build_batched_scene
 from bidexhd.sim.warp_config import WarpConfig
@@ -104,6 +105,7 @@ class WarpPhysics:
             self.data = mjw.put_data(mjm, mujoco.MjData(mjm), nworld=num_envs, nconmax=self.nconmax, njmax=self.njmax)
         self.qpos, self.qvel = wp.to_torch(self.data.qpos), wp.to_torch(self.data.qvel)
         self.ctrl, self.sensordata = wp.to_torch(self.data.ctrl), wp.to_torch(self.data.sensordata)
+        self.qfrc_applied = wp.to_torch(self.data.qfrc_applied)
         self.time, self._overflow = wp.to_torch(self.data.time), wp.to_torch(self.data.overflow)
         self._graph = None
         print("MuJoCo Warp: loading kernels (compiled on first use: minutes, then cached)", file=sys.stderr)
@@ -158,6 +160,19 @@ class WarpPhysics:
         """(num_envs,) contacts each world had in its last substep (sizing and diagnostics)."""
         active = wp.to_torch(self.data.contact.worldid)[: int(wp.to_torch(self.data.nacon)[0])]
         return torch.bincount(active.long(), minlength=self.num_envs)
+
+    def apply_forces(self, qfrc: np.ndarray | Tensor) -> None:
+        """Generalised forces (num_envs, nv) that every substep of the following steps applies (qfrc_applied, which
+        MuJoCo keeps until it is written again; the training's object controller)."""
+        self.qfrc_applied.copy_(torch.as_tensor(qfrc, dtype=self.qfrc_applied.dtype, device=self.torch_device))
+
+    def body_inertia(self, body_id: int) -> tuple[np.ndarray, np.ndarray]:
+        """(mass (num_envs,), inertia tensor in the body frame (num_envs, 3, 3)) of one body in every world (world w
+        reads row w mod rows of a per-task field)."""
+        worlds = np.arange(self.num_envs)
+        mass, moments, axes = (getattr(self.model, name).numpy() for name in ("body_mass", "body_inertia", "body_iquat"))
+        return (mass[worlds % len(mass), body_id], inertia_in_body_frame(moments[worlds % len(moments), body_id],
+                                                                         axes[worlds % len(axes), body_id]))
 
     def scale_physics(self, gravity: float, friction: float) -> None:
         """Gravity and every geom's friction at these multiples of the compiled model's (the training assist); the
