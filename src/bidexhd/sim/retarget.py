@@ -97,8 +97,11 @@ class FingerContacts:
     """Hand–object contact rows of the current configuration, shared by `HoldLimit` and `PushOutTask`.
 
     Why not mink's CollisionAvoidanceLimit: it queries 60 finger geoms × up to 41 object pieces pair by pair
-    and only holds geoms already inside. Here `mj_collision` runs on a model copy where only hand–object
-    pairs collide (objects with a margin of `detection_distance`). Row k is the approach rate `G[k] @ v`
+    and only holds geoms already inside. Here `mj_collision` runs on a model copy whose objects have a margin of
+    `detection_distance`, and only its hand–object contacts are kept (every such pair collides in the scene). The
+    copy's contype / conaffinity are left alone: MuJoCo 4.1 no longer honours them when changed after compilation
+    (a copy with only fingers and objects enabled found 0 finger–object contacts where 4.0.1 found 7, and the
+    retargeted hands ended up 2 cm inside the objects). Row k is the approach rate `G[k] @ v`
     of contact k; objects get no columns (they are frozen), finger rows only the hand joints' columns (a
     finger never holds the wrist or arm back: the palm target keeps priority), palm rows every robot
     joint. `slack[k] = gain × (distance − min_distance)` is the approach one step may take (< 0: inside).
@@ -110,12 +113,12 @@ class FingerContacts:
         fingers = [g for side in scene.sides for g in finger_geoms(model, side)]
         palms = [g for side in scene.sides for g in palm_geoms(model, side)] if palm else []
         objects = object_geoms(model, scene)
-        model.geom_contype[:], model.geom_conaffinity[:] = 0, 0
-        model.geom_contype[fingers + palms], model.geom_conaffinity[objects] = 1, 1
         model.geom_margin[objects] = detection_distance
         self.model, self.min_distance, self.gain = model, min_distance, gain
         self.is_object = np.zeros(model.ngeom, dtype=bool)
         self.is_object[objects] = True
+        self.is_hand = np.zeros(model.ngeom, dtype=bool)
+        self.is_hand[fingers + palms] = True
         hand_dofs = np.concatenate([i.dof_adr[leap.WRIST_DOF:] for i in scene.sides.values()])
         robot_dofs = np.concatenate([i.dof_adr for i in scene.sides.values()])
         self.columns = {g: robot_dofs for g in palms} | {g: hand_dofs for g in fingers}
@@ -125,8 +128,13 @@ class FingerContacts:
     def update(self, data: mujoco.MjData) -> None:
         model = self.model
         mujoco.mj_collision(model, data)
-        n, contact = data.ncon, data.contact
-        geoms, dist, pos, normal = contact.geom.copy(), contact.dist.copy(), contact.pos.copy(), contact.frame[:, :3]
+        contact = data.contact
+        geoms = contact.geom[: data.ncon]
+        hand_object = ((self.is_hand[geoms[:, 0]] & self.is_object[geoms[:, 1]])
+                       | (self.is_object[geoms[:, 0]] & self.is_hand[geoms[:, 1]]))
+        keep = np.flatnonzero(hand_object)
+        n, geoms = len(keep), geoms[keep].copy()
+        dist, pos, normal = contact.dist[keep].copy(), contact.pos[keep].copy(), contact.frame[keep, :3].copy()
         self.G = np.zeros((n, model.nv))
         for k in range(n):
             # The normal points from geom1 to geom2: along it, away from the object when the finger is geom2.
