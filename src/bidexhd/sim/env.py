@@ -24,6 +24,7 @@ from bidexhd.sim.fused_post_step import FusedPostStep
 from bidexhd.sim.fused_step import ACTION_MODES, joint_controls
 from bidexhd.sim.leap_constants import HAND_DOF, WRIST_DOF
 from bidexhd.sim.metrics import EpisodeMetrics
+from bidexhd.sim.object_guide import guide_wrench
 from bidexhd.sim.observation_layout import (
     FINGERTIP_SENSORS,
     JOINTS,
@@ -33,7 +34,6 @@ from bidexhd.sim.observation_layout import (
     policy_layout,
 )
 from bidexhd.sim.observation_layout import size as layout_size
-from bidexhd.sim.object_guide import guide_wrench
 from bidexhd.sim.observations import side_observation
 from bidexhd.sim.physics import BatchedPhysics
 from bidexhd.sim.reference_hands import reference_hands

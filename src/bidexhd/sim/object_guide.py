@@ -49,8 +49,8 @@ def guide_wrench(*, pos: Tensor, quat: Tensor, linear_velocity: Tensor, angular_
     """(M, 6) generalised force on M free objects (see the module doc): force (world) then torque (body frame).
 
     pos, linear_velocity, target_pos, target_velocity (M, 3) world; quat, target_quat (M, 4) w-x-y-z;
-    angular_velocity (M, 3) body frame (a free joint's qvel[3:6]); mass (M,); inertia (M, 3, 3) about the centre of mass in the body frame;
-    gravity (3,); scale (M,) the fading help, 0 where an object gets none.
+    angular_velocity (M, 3) body frame (a free joint's qvel[3:6]); mass (M,); inertia (M, 3, 3) about the centre of
+    mass in the body frame; gravity (3,); scale (M,) the fading help, 0 where an object gets none.
     """
     accel = stiffness * (target_pos - pos) + damping * (target_velocity - linear_velocity) - gravity
     force = mass[:, None] * accel

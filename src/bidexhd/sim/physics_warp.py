@@ -170,9 +170,9 @@ class WarpPhysics:
         """(mass (num_envs,), inertia tensor in the body frame (num_envs, 3, 3)) of one body in every world (world w
         reads row w mod rows of a per-task field)."""
         worlds = np.arange(self.num_envs)
-        mass, moments, axes = (getattr(self.model, name).numpy() for name in ("body_mass", "body_inertia", "body_iquat"))
-        return (mass[worlds % len(mass), body_id], inertia_in_body_frame(moments[worlds % len(moments), body_id],
-                                                                         axes[worlds % len(axes), body_id]))
+        mass, moments, axes = (getattr(self.model, f"body_{name}").numpy() for name in ("mass", "inertia", "iquat"))
+        row = lambda field: field[worlds % len(field), body_id]  # noqa: E731
+        return row(mass), inertia_in_body_frame(row(moments), row(axes))
 
     def scale_physics(self, gravity: float, friction: float) -> None:
         """Gravity and every geom's friction at these multiples of the compiled model's (the training assist); the
