@@ -105,9 +105,10 @@ class BatchedPhysics:
 
     def _run(self, chunks: list[_Chunk]) -> None:
         for chunk in chunks:
-            # skip_checks wants every substep's control
-            chunk.control[:, :, : self._nu] = self._ctrl[chunk.env_ids, None, :]
-            if self._qfrc is not None:
+            if self._qfrc is None:
+                chunk.control[:] = self._ctrl[chunk.env_ids, None, :]  # skip_checks wants every substep's control
+            else:
+                chunk.control[:, :, : self._nu] = self._ctrl[chunk.env_ids, None, :]
                 chunk.control[:, :, self._nu :] = self._qfrc[chunk.env_ids, None, :]
             rollout.rollout(chunk.models, chunk.data, self.state[chunk.env_ids], chunk.control,
                             control_spec=self._control_spec, nstep=self.substeps, state=chunk.state_out,
