@@ -13,9 +13,10 @@ import torch
 from bidexhd.errors import ArgumentError
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.env_config import EnvConfig, apply_overrides, without_training_aids
-from bidexhd.sim.object_guide import guide_wrench, rotation_vector
+from bidexhd.sim.object_guide import guide_wrench
 from bidexhd.sim.physics import inertia_in_body_frame
 from bidexhd.sim.physics_assist import AssistConfig
+from bidexhd.sim.torch_rotations import rotation_vector
 from bidexhd.tasks.taskset import TaskSet
 from factories import knife_taskset_file
 

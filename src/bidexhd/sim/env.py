@@ -270,12 +270,16 @@ class BimanualEnv:
             self._assist_scales = scales
 
     def _object_guide_data(self) -> dict[str, Tensor]:
-        """What the object controller needs per stacked row (2N): mass, inertia tensor (body frame), gravity."""
+        """What the object controller needs per stacked row (2N): mass, inertia tensor (body frame), gravity, and
+        per side the objects' free-joint columns in qpos (7) and qvel (6)."""
         sides = [getattr(self.scene, s) for s in SIDES]
         masses, moments = zip(*(self.physics.body_inertia(s.object_body_id) for s in sides), strict=True)
         as_float = lambda x: torch.as_tensor(np.concatenate(x), dtype=torch.float32, device=self.device)  # noqa: E731
-        gravity = torch.as_tensor(self.scene.model.opt.gravity, dtype=torch.float32, device=self.device)
-        return {"mass": as_float(masses), "inertia": as_float(moments), "gravity": gravity.clone()}
+        columns = lambda adr, size: torch.arange(adr, adr + size, device=self.device)  # noqa: E731
+        return {"mass": as_float(masses), "inertia": as_float(moments),
+                "gravity": torch.as_tensor(self.scene.model.opt.gravity, dtype=torch.float32, device=self.device),
+                "qpos": [columns(s.object_qpos_adr, 7) for s in sides],
+                "dof": [columns(s.object_dof_adr, 6) for s in sides]}
 
     def _guide_objects(self) -> None:
         """The virtual object controller (sim/object_guide.py): pull each tracking env's objects to their target of
@@ -284,32 +288,24 @@ class BimanualEnv:
         if scale <= 0 and self._guide_faded:
             return
         self._guide_faded = scale <= 0
+        guide, data, st = self._guide, self.task_data, self.stages
         qpos, qvel = (torch.as_tensor(x).to(self.device, torch.float32) for x in (self.physics.qpos, self.physics.qvel))
-        sides = [getattr(self.scene, s) for s in SIDES]
-
-        def stacked(x: Tensor, start: str, offset: int, size: int) -> Tensor:  # (2N, size): left rows, right rows
-            return torch.cat([x[:, getattr(s, start) + offset : getattr(s, start) + offset + size] for s in sides])
-
-        pos, quat = stacked(qpos, "object_qpos_adr", 0, 3), stacked(qpos, "object_qpos_adr", 3, 4)
-        velocity, spin = stacked(qvel, "object_dof_adr", 0, 3), stacked(qvel, "object_dof_adr", 3, 3)
-        st, data = self.stages, self.task_data
-        offset = (st.step + 1 - st.reach_step).clamp_min(0)  # the tracking clock after this step
-        last = data.track_length - 1
-        index = torch.minimum(torch.div(offset + st.f - 1, st.f, rounding_mode="floor"), last)
-        before = (index - 1).clamp_min(0)
-        index, before = _both_sides(index), _both_sides(before)
+        pose = torch.cat([qpos[:, c] for c in guide["qpos"]])  # (2N, 7): left rows, right rows
+        twist = torch.cat([qvel[:, c] for c in guide["dof"]])
+        index = _both_sides(st.tracking_index(data.track_length, ahead=1))  # after this step
         target = data.track_pos[self._rows, index]
-        target_velocity = ((target - data.track_pos[self._rows, before])
+        target_velocity = ((target - data.track_pos[self._rows, (index - 1).clamp_min(0)])
                            / (_both_sides(st.f)[:, None] * self.scene.config.control_dt))
-        wrench = guide_wrench(pos=pos, quat=quat, linear_velocity=velocity, angular_velocity=spin,
-                              target_pos=target, target_quat=data.track_quat[self._rows, index],
-                              target_velocity=target_velocity, mass=self._guide["mass"],
-                              inertia=self._guide["inertia"], gravity=self._guide["gravity"] * self._assist_scales[0],
+        wrench = guide_wrench(pos=pose[:, :3], quat=pose[:, 3:], linear_velocity=twist[:, :3],
+                              angular_velocity=twist[:, 3:], target_pos=target,
+                              target_quat=data.track_quat[self._rows, index], target_velocity=target_velocity,
+                              mass=guide["mass"], inertia=guide["inertia"],
+                              gravity=guide["gravity"] * self._assist_scales[0],
                               scale=scale * self._stage2_rows().float(),
                               stiffness=self.config.assist.object_stiffness, damping=self.config.assist.object_damping)
         qfrc = torch.zeros_like(qvel)
-        for side, s in enumerate(sides):
-            qfrc[:, s.object_dof_adr : s.object_dof_adr + 6] = wrench[side * self.num_envs : (side + 1) * self.num_envs]
+        for side, dof in enumerate(guide["dof"]):
+            qfrc[:, dof] = wrench[side * self.num_envs : (side + 1) * self.num_envs]
         self.physics.apply_forces(qfrc if self.backend == "warp" else qfrc.cpu().numpy())
 
     @property

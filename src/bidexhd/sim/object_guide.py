@@ -21,26 +21,7 @@ from __future__ import annotations
 import torch
 from torch import Tensor
 
-
-def quat_conjugate(quat: Tensor) -> Tensor:
-    return torch.cat((quat[..., :1], -quat[..., 1:]), dim=-1)
-
-
-def quat_multiply(a: Tensor, b: Tensor) -> Tensor:
-    """Hamilton product of w-x-y-z quaternions (..., 4)."""
-    aw, av = a[..., :1], a[..., 1:]
-    bw, bv = b[..., :1], b[..., 1:]
-    w = aw * bw - (av * bv).sum(-1, keepdim=True)
-    v = aw * bv + bw * av + torch.linalg.cross(av, bv, dim=-1)
-    return torch.cat((w, v), dim=-1)
-
-
-def rotation_vector(quat: Tensor) -> Tensor:
-    """Axis × angle (..., 3) of unit quaternions, the short way round (angle in [0, π])."""
-    quat = torch.where(quat[..., :1] < 0, -quat, quat)
-    sin_half = torch.linalg.vector_norm(quat[..., 1:], dim=-1, keepdim=True)
-    angle = 2 * torch.atan2(sin_half, quat[..., :1])
-    return quat[..., 1:] * torch.where(sin_half > 1e-9, angle / sin_half.clamp_min(1e-9), 2.0)
+from bidexhd.sim.torch_rotations import quat_conjugate, quat_multiply, rotation_vector
 
 
 def guide_wrench(*, pos: Tensor, quat: Tensor, linear_velocity: Tensor, angular_velocity: Tensor,

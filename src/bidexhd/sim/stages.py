@@ -67,14 +67,15 @@ class StageTracker:
         self.reach_step = torch.where(new, self.step, self.reach_step)
         self.stage2 |= new
 
-    def _raw_index(self) -> Tensor:
-        offset = (self.step - self.reach_step).clamp_min(0)
+    def _raw_index(self, ahead: int = 0) -> Tensor:
+        offset = (self.step + ahead - self.reach_step).clamp_min(0)
         return torch.div(offset + self.f - 1, self.f, rounding_mode="floor")  # integer ceil
 
-    def tracking_index(self, track_length: int | Tensor) -> Tensor:
-        """Demo index i (N,) long, clipped to [0, l − 1]; 0 for envs still in stage 1."""
+    def tracking_index(self, track_length: int | Tensor, ahead: int = 0) -> Tensor:
+        """Demo index i (N,) long, clipped to [0, l − 1], `ahead` control steps from now (1: the index the next
+        update gives an env already tracking); 0 for envs still in stage 1."""
         last = torch.as_tensor(track_length, device=self.device) - 1
-        return torch.minimum(self._raw_index(), last).clamp_min(0) * self.stage2
+        return torch.minimum(self._raw_index(ahead), last).clamp_min(0) * self.stage2
 
     def finished(self, track_length: int | Tensor) -> Tensor:
         """(N,) bool: the env is tracking and has reached the last demo index l − 1 (terminate it)."""
