@@ -144,7 +144,7 @@ def test_reference_starts_work_in_absolute_mode_and_evaluation_drops_every_aid()
 
 
 def test_start_shares_above_one_are_refused_with_the_field():
-    with pytest.raises(ArgumentError, match="track_start_share"):
+    with pytest.raises(ArgumentError, match=r"switch_start_share.*0.6 \+ 0.5 \+ 0.0"):
         EnvConfig(reference_start_share=0.6, track_start_share=0.5)
     with pytest.raises(ArgumentError, match="track_termination"):
         dataclasses.replace(EnvConfig(), track_termination=-1.0)

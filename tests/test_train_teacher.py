@@ -234,3 +234,38 @@ def TaskSet_load():
     from bidexhd.tasks.taskset import TaskSet
 
     return TaskSet.load(tiny_taskset_file())
+
+
+def test_fused_optimizer_is_the_loop_update_in_one_kernel():
+    """`fused_optimizer` swaps skrl's per-tensor Adam for torch's fused one: the same parameters and step size, the
+    flag visible in the state a checkpoint saves, and after identical gradients the same parameters up to rounding."""
+    from bidexhd.algorithms.agents import build_teacher
+
+    env = BimanualEnv(TaskSet_load(), 2, nthread=1, config=tiny_config().env_config(),
+                      tasks=TaskSet_load().select(GROUP, "train"))
+    try:
+        fused, loop = (build_teacher(tiny_config(algo="ippo", fused_optimizer=flag), env, memory=False).agent
+                       for flag in (True, False))
+    finally:
+        env.close()
+    for uid in ("left", "right"):
+        a, b = fused.optimizers[uid], loop.optimizers[uid]
+        assert a.state_dict()["param_groups"][0]["fused"] is True and not b.param_groups[0]["fused"]
+        assert fused.schedulers[uid].optimizer is a
+        params_a = [p for g in a.param_groups for p in g["params"]]
+        params_b = [p for g in b.param_groups for p in g["params"]]
+        assert len(params_a) == len(params_b) and a.param_groups[0]["lr"] == b.param_groups[0]["lr"]
+        with torch.no_grad():
+            for pa, pb in zip(params_a, params_b, strict=True):
+                pa.copy_(pb)
+        start = [p.detach().clone() for p in params_a]
+        generator = torch.Generator().manual_seed(0)
+        for _ in range(3):
+            for pa, pb in zip(params_a, params_b, strict=True):
+                pa.grad = torch.randn(pa.shape, generator=generator)
+                pb.grad = pa.grad.clone()
+            a.step()
+            b.step()
+        apart = max(float((pa - pb).detach().abs().max()) for pa, pb in zip(params_a, params_b, strict=True))
+        moved = min(float((pa - s).detach().abs().max()) for pa, s in zip(params_a, start, strict=True))
+        assert apart < 1e-6 and moved > 1e-4

@@ -86,10 +86,9 @@ def _centralised_ppo(config: TeacherConfig, env: BimanualEnv, common: dict[str, 
                                                    device=device) if memory else None,
                 observation_space=view.observation_space, action_space=view.action_space, device=device, cfg=cfg)
     agent.init()
-    if config.optimizer == "adamw":
-        agent.optimizer, agent.scheduler = _adamw(agent.optimizer, cfg.learning_rate_scheduler[0],
-                                                  cfg.learning_rate_scheduler_kwargs[0])
-        agent.checkpoint_modules["optimizer"] = agent.optimizer
+    agent.optimizer, agent.scheduler = _rebuilt_optimizer(config, agent.optimizer, cfg.learning_rate_scheduler[0],
+                                                          cfg.learning_rate_scheduler_kwargs[0])
+    agent.checkpoint_modules["optimizer"] = agent.optimizer
     return Teacher(agent, view, multi_agent=False)
 
 
@@ -127,12 +126,11 @@ def _per_hand(shared: bool) -> Builder:
                     action_spaces=view.action_spaces, device=device,
                     cfg=cfg_cls(**{**common, **preprocessors, **kwargs}))
         agent.init()
-        if config.optimizer == "adamw":
-            for uid in view.possible_agents:
-                agent.optimizers[uid], agent.schedulers[uid] = _adamw(
-                    agent.optimizers[uid], agent.cfg.learning_rate_scheduler[uid][0],
-                    agent.cfg.learning_rate_scheduler_kwargs[uid][0])
-                agent.checkpoint_modules[uid]["optimizer"] = agent.optimizers[uid]
+        for uid in view.possible_agents:
+            agent.optimizers[uid], agent.schedulers[uid] = _rebuilt_optimizer(
+                config, agent.optimizers[uid], agent.cfg.learning_rate_scheduler[uid][0],
+                agent.cfg.learning_rate_scheduler_kwargs[uid][0])
+            agent.checkpoint_modules[uid]["optimizer"] = agent.optimizers[uid]
         return Teacher(agent, view, multi_agent=True)
 
     return build
@@ -144,10 +142,12 @@ TEACHER_ALGORITHMS: dict[str, Builder] = {"ippo": _per_hand(shared=False), "ppo"
 `teacher_config.Algo`."""
 
 
-def _adamw(adam: torch.optim.Optimizer, scheduler_class, scheduler_kwargs: dict):
-    """skrl always builds torch.optim.Adam; the paper's teacher uses AdamW (appendix, IPPO hyper-parameters). The
-    same parameters and step size in an AdamW (torch's default weight decay 0.01), and the scheduler rebuilt on it."""
+def _rebuilt_optimizer(config: TeacherConfig, adam: torch.optim.Optimizer, scheduler_class, scheduler_kwargs: dict):
+    """skrl always builds a torch.optim.Adam with torch's per-tensor loop. The same parameters and step size in the
+    configured optimizer: Adam, or the paper's AdamW (appendix, IPPO hyper-parameters; torch's default weight decay
+    0.01), with `fused_optimizer` its single-kernel update, and the scheduler rebuilt on it."""
     group = adam.param_groups[0]
-    adamw = torch.optim.AdamW([p for g in adam.param_groups for p in g["params"]], lr=group["lr"],
-                              betas=group["betas"], eps=group["eps"])
-    return adamw, (scheduler_class(adamw, **scheduler_kwargs) if scheduler_class is not None else None)
+    kind = torch.optim.AdamW if config.optimizer == "adamw" else torch.optim.Adam
+    rebuilt = kind([p for g in adam.param_groups for p in g["params"]], lr=group["lr"], betas=group["betas"],
+                   eps=group["eps"], fused=config.fused_optimizer or None)
+    return rebuilt, (scheduler_class(rebuilt, **scheduler_kwargs) if scheduler_class is not None else None)

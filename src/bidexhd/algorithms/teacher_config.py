@@ -52,6 +52,10 @@ class TeacherConfig:
     optimizer: Literal["adam", "adamw"] = "adam"
     """adam: the public code's (and skrl's) Adam, which every measured CPU run used; adamw: the paper's appendix
     table (AdamW, torch's default weight decay 0.01), used by `reproduce --config paper`."""
+    fused_optimizer: bool = True
+    """Run the optimizer's update as one fused kernel (torch's `fused=True`) instead of a loop over the parameter
+    tensors: the same update up to float rounding, ~4x cheaper per step on CPU (BENCHMARKS.md, "Teacher update
+    cost"). Every run before session 9 used the loop."""
     kl_adaptive: bool = True
     """Adapt the step size to keep the KL per epoch near `desired_kl` (public code's adaptive schedule)."""
     desired_kl: float = 0.016

@@ -47,6 +47,7 @@ from bidexhd.sim.reference_tensors import (
 from bidexhd.sim.reward import side_reward
 from bidexhd.sim.scene import build_scenes
 from bidexhd.sim.stages import StageTracker, tracking_frequency
+from bidexhd.sim.switch_starts import SwitchStatePool
 from bidexhd.sim.task_tensors import SIDES, build_task_tensors, object_identifiers
 from bidexhd.sim.torch_rotations import quat_rotate
 from bidexhd.tasks.taskset import Task, TaskSet
@@ -138,6 +139,10 @@ class BimanualEnv:
         self._guide = self._object_guide_data() if self.config.assist.guides_objects else None
         self._guide_faded = False
         self._rng = np.random.default_rng(self.config.seed)
+        self._switch_pool = (SwitchStatePool(len(self.tasks), self.config.switch_start_capacity, self.scene.model.nq,
+                                             self.scene.model.nv, 2 * ACTION_SIZE, 2 * ACTION_SIZE)
+                             if self.config.switch_start_share > 0 else None)
+        self._was_tracking = np.zeros(num_envs, np.bool_)
         self._onehot = torch.nn.functional.one_hot(self.task_data.identifier, self.config.max_objects).float()
         self.layout = policy_layout(self.config.max_objects, self.config.include_targets, residual)
         self.observation_size = layout_size(self.layout)
@@ -245,6 +250,8 @@ class BimanualEnv:
             self._guide_objects()
         blown = self.physics.step(ctrl)  # numpy (cpu) or a device tensor (warp)
         terms, terminated, truncated, any_done = self._post_step(blown)
+        if self._switch_pool is not None:
+            self._record_switches()
         info = {"reward_terms": terms, "blowups": int(blown.sum())}
         self.blowups += info["blowups"]
         if any_done:
@@ -268,6 +275,19 @@ class BimanualEnv:
         if scales != self._assist_scales:
             self.physics.scale_physics(*scales)
             self._assist_scales = scales
+
+    def _record_switches(self) -> None:
+        """Keep the state of every env that switched to stage 2 in this step (sim/switch_starts.py)."""
+        tracking = self.stages.stage2.cpu().numpy().copy()
+        switched = np.flatnonzero(tracking & ~self._was_tracking)
+        self._was_tracking = tracking
+        if switched.size:
+            rows = torch.as_tensor(switched, device=self.device)
+            actions = torch.cat([self.prev_action[rows], self.prev_action[rows + self.num_envs]], dim=1)
+            self._switch_pool.record(self.task_data.task_index[rows].cpu().numpy(),
+                                     *(np.asarray(torch.as_tensor(x)[rows].cpu()) for x in (self.physics.qpos,
+                                                                                           self.physics.qvel)),
+                                     self.targets[rows.cpu()].numpy(), actions.cpu().numpy())
 
     def _object_guide_data(self) -> dict[str, Tensor]:
         """What the object controller needs per stacked row (2N): mass, inertia tensor (body frame), gravity, and
@@ -354,19 +374,38 @@ class BimanualEnv:
                                                         size=(len(env_ids), 2))
         frames = np.zeros(len(env_ids), dtype=np.int64)
         track_rows = np.full(len(env_ids), -1, dtype=np.int64)
-        share1, share2 = self.config.reference_start_share, self.config.track_start_share
-        if self.reference is not None and share1 + share2 > 0:  # no draw without them: the reset noise stays as it was
+        c = self.config
+        share1, share2 = (c.reference_start_share, c.track_start_share) if self.reference is not None else (0, 0)
+        switched = np.zeros(len(env_ids), np.bool_)
+        if share1 + share2 + c.switch_start_share > 0:  # no draw without them: the reset noise stays as it was
             draw = self._rng.random(len(env_ids))
             first = draw < share1
-            frames[first] = np.floor(self._rng.random(int(first.sum()))
-                                     * self.reference.start_frames[env_ids[first]]).astype(np.int64)
+            if first.any():
+                frames[first] = np.floor(self._rng.random(int(first.sum()))
+                                         * self.reference.start_frames[env_ids[first]]).astype(np.int64)
             second = ~first & (draw < share1 + share2) & self._has_reference[env_ids]
             if second.any():
                 track_rows[second] = self._pose_on_track(env_ids[second], qpos, np.flatnonzero(second))
             posed = np.flatnonzero(frames)
             if posed.size:  # hands at their reference frame (left rows env, right rows env + N), objects untouched
                 self._pose_hands(qpos, posed, self.reference.stage1, env_ids[posed], frames[posed])
-        self._restart(env_ids, qpos, frames, track_rows)
+            if self._switch_pool is not None:
+                tasks = self.task_data.task_index[torch.as_tensor(env_ids, device=self.device)].cpu().numpy()
+                switched = ((draw >= share1 + share2) & (draw < share1 + share2 + c.switch_start_share)
+                            & self._switch_pool.available(tasks))
+        if not switched.any():
+            self._restart(env_ids, qpos, frames, track_rows)
+            return
+        state = self._switch_pool.draw(tasks[switched], self._rng)
+        qpos[switched] = state[0]
+        qvel = np.zeros((len(env_ids), self.scene.model.nv))
+        qvel[switched] = state[1]
+        track_rows[switched] = 0
+        self._restart(env_ids, qpos, frames, track_rows, qvel)
+        ids = torch.as_tensor(env_ids[switched], device=self.device)
+        self.targets[ids.cpu()] = torch.from_numpy(state[2])  # the grip: targets past the joints, as when it switched
+        actions = torch.as_tensor(state[3], device=self.device)
+        self.prev_action[ids], self.prev_action[ids + self.num_envs] = actions.chunk(2, dim=1)
 
     def _pose_hands(self, qpos: np.ndarray, at: np.ndarray, reference: Tensor, envs: np.ndarray,
                     rows: np.ndarray) -> None:
@@ -399,11 +438,11 @@ class BimanualEnv:
         return self._observations()
 
     def _restart(self, env_ids: np.ndarray, qpos: np.ndarray, frames: np.ndarray | None = None,
-                 track_rows: np.ndarray | None = None) -> None:
+                 track_rows: np.ndarray | None = None, qvel: np.ndarray | None = None) -> None:
         """Restart envs from qpos rows; `frames` (reference-state starts) sets their stage-1 clock and episode
         step to that reference frame, so the reference plays on from it; `track_rows` ≥ 0 (starts inside stage 2)
-        puts an env in stage 2 that many control steps after its switch."""
-        self.physics.set_state(env_ids, qpos)
+        puts an env in stage 2 that many control steps after its switch; `qvel` sets velocities (default zero)."""
+        self.physics.set_state(env_ids, qpos, qvel)
         ids = torch.as_tensor(env_ids, dtype=torch.long, device=self.device)
         rows = torch.cat([ids, ids + self.num_envs])
         self.initial_obj_pos[rows] = torch.as_tensor(
@@ -425,6 +464,7 @@ class BimanualEnv:
         if tracked.any():
             self._start_tracking(env_ids[tracked], track_rows[tracked])
         self._reference_started[env_ids] = tracked | (frames > 0 if frames is not None else False)
+        self._was_tracking[env_ids] = tracked  # a start inside stage 2 is no switch of the env's own
         self._quantities = None
         if self._fused is not None:
             self._fused.invalidate()  # its next run writes the reference targets too

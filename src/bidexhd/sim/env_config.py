@@ -54,6 +54,13 @@ class EnvConfig:
     that frame, the tracking clock at that frame (ManipTrans starts every training episode so). The teacher then
     practises the whole path, not only its first frames. Tasks without a reference never start so. The two shares
     are fractions of all resets and add up to at most 1; evaluation never starts so."""
+    switch_start_share: float = 0.0
+    """Training only, any action mode: the share of resets that restart from a state in which a training env of the
+    same task switched to stage 2 itself (sim/switch_starts.py): the physics state, joint targets and last actions
+    of that moment, the tracking clock at 0. Until a task has such a state its resets start as usual. The three
+    shares add up to at most 1; evaluation never starts so, and the training log leaves those episodes out."""
+    switch_start_capacity: int = 16
+    """States kept per task for `switch_start_share` (the most recent ones)."""
     track_termination: float = 0.0
     """Training only: in stage 2 an episode ends (terminated) once either object is farther than this (m) from its
     tracking target, so the batch spends no steps on a lost path (the peers' early termination); 0 disables it.
@@ -117,16 +124,17 @@ class EnvConfig:
 
     def __post_init__(self) -> None:
         self.assist.__post_init__()
-        for name in ("reference_start_share", "track_start_share"):
+        for name in ("reference_start_share", "track_start_share", "switch_start_share"):
             check_number(self, name, minimum=0, maximum=1)
         check_number(self, "track_termination", minimum=0)
         if self.track_feedforward and self.action_mode == "residual":
             raise ArgumentError("EnvConfig", "track_feedforward", "residual mode follows the reference already; "
                                 "track_feedforward is for the absolute and delta modes")
-        if self.reference_start_share + self.track_start_share > 1:
-            raise ArgumentError("EnvConfig", "track_start_share", "reference_start_share + track_start_share must be "
-                                f"at most 1, got {self.reference_start_share} + {self.track_start_share}")
-        check_counts(self, ("episode_length", "u", "max_objects"))
+        shares = (self.reference_start_share, self.track_start_share, self.switch_start_share)
+        if sum(shares) > 1:
+            raise ArgumentError("EnvConfig", "switch_start_share", "reference_start_share + track_start_share + "
+                                f"switch_start_share must be at most 1, got {' + '.join(map(str, shares))}")
+        check_counts(self, ("episode_length", "u", "max_objects", "switch_start_capacity"))
         check_count(self, "f", optional=True)
         check_counts(self, ("episode_margin", "seed"), minimum=0)
         check_count(self, "approach_steps", minimum=0, optional=True)
@@ -142,10 +150,10 @@ class EnvConfig:
 
 def without_training_aids(config: EnvConfig, **changes: Any) -> EnvConfig:
     """A copy that starts every episode from the task's true initial state in the true physics and runs it to the
-    end: no reference-state starts, no early termination off the track, no physics assist. Evaluation, the
-    baselines and the students run this."""
-    return replace(config, reference_start_share=0.0, track_start_share=0.0, track_termination=0.0,
-                   assist=AssistConfig(), **changes)
+    end: no reference-state or switch-state starts, no early termination off the track, no physics assist.
+    Evaluation, the baselines and the students run this."""
+    return replace(config, reference_start_share=0.0, track_start_share=0.0, switch_start_share=0.0,
+                   track_termination=0.0, assist=AssistConfig(), **changes)
 
 
 def action_label(config: EnvConfig) -> str:
