@@ -19,6 +19,7 @@ import time
 
 import numpy as np
 import torch
+from replay_lift import replay_stage1  # the script's folder is on sys.path
 
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.env_config import EnvConfig, apply_overrides
@@ -36,21 +37,12 @@ def replay_through_stage1(taskset: TaskSet, variant: dict) -> tuple[float, float
                       config=config_with(variant, action_mode="residual", object_noise=0.0))
     try:
         env.reset(seed=0)
-        n = env.num_envs
-        zero = {s: torch.zeros(n, env.action_size) for s in env.agents}
-        carry_end = np.concatenate([env.reference.stage1_length.numpy()] * 2) - 1
-        start_z = env.quantities()["obj_pos"][:, 2].clone()
-        lift, distance = torch.zeros(2 * n), torch.full((2 * n,), np.inf)
         cpu = time.process_time()
-        for step in range(int(carry_end.max()) + 1):
-            env.step(zero)
-            q = env.quantities()
-            lift = torch.maximum(lift, q["obj_pos"][:, 2] - start_z)
-            to_reference = torch.linalg.vector_norm(q["obj_pos"] - env.task_data.reference_pos, dim=1)
-            distance = torch.where(torch.as_tensor(carry_end == step), to_reference, distance)
+        lift, distance = replay_stage1(env)
         cpu = time.process_time() - cpu
     finally:
         env.close()
+    n = env.num_envs
     near = distance < 0.1
     return float((lift > 0.03).float().mean()), float((near[:n] & near[n:]).float().mean()), cpu
 

@@ -23,6 +23,24 @@ from bidexhd.sim.reference_hands import ReferenceConfig
 from bidexhd.tasks.taskset import TaskSet
 
 
+def replay_stage1(env: BimanualEnv) -> tuple[torch.Tensor, torch.Tensor]:
+    """Step a reset residual-mode env with zero actions through every task's stage-1 reference; per stacked object
+    row (left rows, then right): the largest rise above its start height, and its distance to x̂_0 when its env's
+    carry ends."""
+    n = env.num_envs
+    zero = {s: torch.zeros(n, env.action_size) for s in env.agents}
+    carry_end = np.concatenate([env.reference.stage1_length.numpy()] * 2) - 1
+    start_z = env.quantities()["obj_pos"][:, 2].clone()
+    lift, distance = torch.zeros(2 * n), torch.full((2 * n,), np.inf)
+    for step in range(int(carry_end.max()) + 1):
+        env.step(zero)
+        q = env.quantities()
+        lift = torch.maximum(lift, q["obj_pos"][:, 2] - start_z)
+        to_reference = torch.linalg.vector_norm(q["obj_pos"] - env.task_data.reference_pos, dim=1)
+        distance = torch.where(torch.as_tensor(carry_end == step), to_reference, distance)
+    return lift, distance
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--taskset", default="tasks/grab_validated.npz")
@@ -42,16 +60,7 @@ def main() -> None:
             model.geom_friction[model.geom_bodyid == side.object_body_id, 0] *= args.friction
     env.reset(seed=0)
     n = env.num_envs
-    zero = {s: torch.zeros(n, env.action_size) for s in env.agents}
-    carry_end = np.concatenate([env.reference.stage1_length.numpy()] * 2) - 1
-    start_z = env.quantities()["obj_pos"][:, 2].clone()
-    lift, distance = torch.zeros(2 * n), torch.full((2 * n,), np.inf)
-    for step in range(int(carry_end.max()) + 1):
-        env.step(zero)
-        q = env.quantities()
-        lift = torch.maximum(lift, q["obj_pos"][:, 2] - start_z)
-        to_reference = torch.linalg.vector_norm(q["obj_pos"] - env.task_data.reference_pos, dim=1)
-        distance = torch.where(torch.as_tensor(carry_end == step), to_reference, distance)
+    lift, distance = replay_stage1(env)
     env.close()
     lifted, near = lift > 0.03, distance < 0.1
     for name, rows in (("left", slice(0, n)), ("right", slice(n, 2 * n))):

@@ -5,6 +5,7 @@ model), `report_factory` (fake run directories for the report)."""
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import functools
 import tempfile
@@ -65,6 +66,41 @@ def knife_taskset_file(pairs: int) -> Path:
     """The first `pairs` knife pairs of (lift, utensil, shape), all Train: their objects start within 0.1 m of the
     reference, so stage 2 comes early."""
     return suite_taskset_file(KNIFE_GROUP, pairs, min_group_size_for_test=99)
+
+
+@functools.cache
+def knife_taskset(pairs: int):
+    from bidexhd.tasks.taskset import TaskSet
+
+    return TaskSet.load(knife_taskset_file(pairs))
+
+
+def knife_env(num_envs: int = 4, **changes):
+    """A `BimanualEnv` over two knife pairs (`knife_taskset_file(2)`), no reset noise, seed 3, `changes` to its
+    EnvConfig."""
+    from bidexhd.sim.env import BimanualEnv
+    from bidexhd.sim.env_config import EnvConfig
+
+    taskset = knife_taskset(2)
+    return BimanualEnv(taskset, num_envs, nthread=1, config=EnvConfig(object_noise=0.0, seed=3, **changes),
+                       tasks=taskset.tasks)
+
+
+def hold_actions(env) -> dict:
+    """Absolute actions whose joint targets are the current ones: the hands hold their pose."""
+    scaled = (2 * (env.targets - env._low) / (env._high - env._low) - 1).clamp(-1, 1)
+    return {"left": scaled[:, :22], "right": scaled[:, 22:]}
+
+
+@contextlib.contextmanager
+def fused_and_torch(make_env, **changes):
+    """A fused-step and a torch-step env from `make_env(fused_cpu_step=…, **changes)`, closed afterwards."""
+    envs = [make_env(fused_cpu_step=fused, **changes) for fused in (True, False)]
+    try:
+        yield envs
+    finally:
+        for env in envs:
+            env.close()
 
 
 def read_metrics_rows(run_dir: Path) -> list[dict]:

@@ -3,34 +3,18 @@ state of every training env that switches to stage 2, and a share of resets rest
 
 from __future__ import annotations
 
-import functools
+import contextlib
 
 import numpy as np
 import pytest
 import torch
 
 from bidexhd.errors import ArgumentError
-from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.env_config import EnvConfig, without_training_aids
 from bidexhd.sim.switch_starts import SwitchStatePool
-from bidexhd.tasks.taskset import TaskSet
-from factories import assert_fused_matches_torch, knife_taskset_file
+from factories import assert_fused_matches_torch, fused_and_torch, hold_actions, knife_env
 
-
-@functools.cache
-def taskset() -> TaskSet:
-    """Two knife pairs of (lift, utensil, shape), whose objects start within ε of x̂_0: holding still switches."""
-    return TaskSet.load(knife_taskset_file(2))
-
-
-def make_env(num_envs: int = 4, **changes) -> BimanualEnv:
-    config = EnvConfig(object_noise=0.0, seed=3, **changes)
-    return BimanualEnv(taskset(), num_envs, nthread=1, config=config, tasks=taskset().tasks)
-
-
-def hold_actions(env: BimanualEnv) -> dict[str, torch.Tensor]:
-    scaled = (2 * (env.targets - env._low) / (env._high - env._low) - 1).clamp(-1, 1)
-    return {"left": scaled[:, :22], "right": scaled[:, 22:]}
+make_env = knife_env
 
 
 def test_the_pool_keeps_the_latest_states_per_task_and_draws_only_those():
@@ -95,26 +79,18 @@ def test_a_reset_restarts_in_stage_2_from_a_switch_of_the_same_task():
 
 
 def test_starts_inside_stage_2_are_not_recorded_as_switches():
-    env = make_env(track_start_share=0.5, switch_start_share=0.5)
-    try:
+    with contextlib.closing(make_env(track_start_share=0.5, switch_start_share=0.5)) as env:
         env.reset(seed=2)
-        started = env.stages.stage2.clone()
-        assert started.any()
+        assert env.stages.stage2.any()
         env.step(hold_actions(env))
         assert env._switch_pool.count.sum() == 0  # those envs were in stage 2 already: no switch of their own
-    finally:
-        env.close()
 
 
 def test_fused_and_torch_steps_agree_with_switch_starts():
-    envs = [make_env(num_envs=4, fused_cpu_step=fused, switch_start_share=0.7) for fused in (True, False)]
-    try:
+    with fused_and_torch(make_env, num_envs=4, switch_start_share=0.7) as envs:
         infos = assert_fused_matches_torch(envs, steps=60, seed=5, generator_seed=2, outputs=4)
         assert sum(len(info["episode"]["task_index"]) for info in infos if "episode" in info) > 0
         assert envs[0]._switch_pool.count.tolist() == envs[1]._switch_pool.count.tolist()
-    finally:
-        for env in envs:
-            env.close()
 
 
 def test_evaluation_drops_switch_starts_and_the_shares_are_checked():

@@ -4,7 +4,6 @@ off the track (`track_termination`), and the training log that leaves reference-
 from __future__ import annotations
 
 import dataclasses
-import functools
 
 import numpy as np
 import pytest
@@ -12,27 +11,10 @@ import torch
 
 from bidexhd.algorithms.run_log import EpisodeStats
 from bidexhd.errors import ArgumentError
-from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.env_config import EnvConfig, action_label, without_training_aids
-from bidexhd.tasks.taskset import TaskSet
-from factories import assert_fused_matches_torch, knife_taskset_file
+from factories import assert_fused_matches_torch, hold_actions, knife_env
 
-
-@functools.cache
-def taskset() -> TaskSet:
-    """Two knife pairs of (lift, utensil, shape): all Train."""
-    return TaskSet.load(knife_taskset_file(2))
-
-
-def make_env(num_envs: int = 4, **changes) -> BimanualEnv:
-    config = EnvConfig(object_noise=0.0, seed=3, **changes)
-    return BimanualEnv(taskset(), num_envs, nthread=1, config=config, tasks=taskset().tasks)
-
-
-def hold_actions(env: BimanualEnv) -> dict[str, torch.Tensor]:
-    """Absolute actions whose joint targets are the current ones: the hands hold their pose."""
-    scaled = (2 * (env.targets - env._low) / (env._high - env._low) - 1).clamp(-1, 1)
-    return {"left": scaled[:, :22], "right": scaled[:, 22:]}
+make_env = knife_env
 
 
 @pytest.mark.parametrize("mode", ["absolute", "residual"])
