@@ -165,7 +165,10 @@ def test_cli_argument_errors_name_the_flag(tmp_path, capsys):
              (["--baseline", "hold", "--out", out], "--taskset"),
              (["--baseline", "hold", "--taskset", str(tiny_taskset())], "--out"),
              (["--out", out], "--checkpoint and --baseline"),
-             (["--checkpoint", "run", "--group", "(pour, vessel, vessel)"], "--group")]
+             (["--checkpoint", "run", "--group", "(pour, vessel, vessel)"], "--group"),
+             (["--checkpoint", "run", "--env", "u=5"], "--env applies to --baseline only"),
+             (["--baseline", "hold", "--taskset", str(tiny_taskset()), "--out", out, "--env", "reference.nope=1"],
+              "reference.nope")]
     for argv, message in cases:
         assert main(["evaluate", *argv]) == 2
         error = capsys.readouterr().err
@@ -187,3 +190,15 @@ def test_cli_without_a_group_evaluates_every_group_group_by_group(tmp_path, caps
         assert every["splits"][split]["tasks"] == one["splits"][split]["tasks"]
         assert every["splits"][split]["mean"] == one["splits"][split]["mean"]
     assert "task set" in every["splits"]["test_comb"]["note"]
+
+
+def test_cli_env_overrides_reach_the_baseline_env(tmp_path, capsys):
+    """The replay baseline with searched grasps (a two-candidate search): the JSON says so."""
+    out = tmp_path / "replay.json"
+    assert main(["evaluate", "--baseline", "replay", "--taskset", str(tiny_taskset()), "--episodes", "1",
+                 "--nthread", "1", "--no-progress", "--out", str(out), "--env", "reference.grasp_search.enabled=true",
+                 "--env", "reference.grasp_search.candidates=2", "--env", "reference.grasp_search.rounds=1"]) == 0
+    capsys.readouterr()
+    result = json.loads(out.read_text())
+    assert result["grasp_search"] is True and result["action_mode"] == "residual"
+    assert evaluate_baseline("hold", tiny_taskset(), group=GROUP, episodes=1, nthread=1)["grasp_search"] is False

@@ -191,3 +191,22 @@ def test_quickstart_tasks_stage_reads_old_benchmark_settings(monkeypatch):
         with pytest.raises(RuntimeError, match="stop"):
             build_tasks_stage(Stage("tasks", "tasks", Path("."), {**settings, "group": None, "pairs": None}), False)
     assert asked == ["old_name", "new_name"]
+
+
+def test_the_quickstarts_one_group_build_has_the_suites_tasks_and_splits(default_taskset, tmp_path):
+    """The small quickstart builds only its group: splits are taken within each group, so its tasks are the whole
+    suite's, split the same way."""
+    from bidexhd.cli.quickstart import build_tasks_stage
+    from bidexhd.reproduce.plan import Stage
+    from bidexhd.reproduce.quickstart import BUDGETS
+
+    budget = BUDGETS["small"]
+    assert budget.only_group and budget.pairs is None
+    settings = {"suite": DEFAULT_SUITE, "group": budget.group, "pairs": None, "only_group": True}
+    assert build_tasks_stage(Stage("tasks", "tasks", tmp_path, settings), False)
+    alone = TaskSet.load(tmp_path / "tasks.npz").tasks
+    whole = [t for t in default_taskset[0].tasks if t.group == budget.group]
+    assert len(alone) == len(whole) >= 5 and {t.group for t in alone} == {budget.group}
+    for a, b in zip(alone, whole, strict=True):
+        assert (a.task_id, a.split, a.reference, a.end) == (b.task_id, b.split, b.reference, b.end)
+        np.testing.assert_array_equal(a.trajectory["object_pos"], b.trajectory["object_pos"])

@@ -94,6 +94,7 @@ def evaluate_baseline(baseline: str, taskset: str | Path, *, group: Group | None
     chosen = {"group": list(group)} if group is not None else {}
     return {"schema_version": SCHEMA_VERSION, "policy": "baseline", "algo": baseline, "checkpoint": None,
             "iteration": 0, "env_steps": 0, **chosen, "groups": [list(g) for g in groups],
-            "action_mode": config.action_mode, "taskset": str(taskset),
+            "action_mode": config.action_mode, "grasp_search": config.reference.grasp_search.enabled,
+            "taskset": str(taskset),
             "taskset_fingerprint": taskset_fingerprint(taskset), "thresholds": list(config.thresholds),
             "episodes_per_task": episodes, "deterministic": True, "splits": splits, "unseen": unseen}

@@ -24,6 +24,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                           help="evaluate this baseline instead of a checkpoint (needs --taskset and --out)")
     evaluate.add_argument("--group", type=parse_group, default=None,
                           help="with --baseline: only this group, '(verb, tool, object)' (default: every group)")
+    evaluate.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
+                          help="with --baseline: EnvConfig override, dotted for nested fields (e.g. "
+                               "reference.grasp_search.enabled=true); repeatable. A checkpoint runs in its own "
+                               "training config")
     evaluate.add_argument("--out", default=None, help="write the result JSON here (default RUN_DIR/evaluation.json)")
     evaluate.add_argument("--overwrite", action="store_true",
                           help="replace --out even if it holds an evaluation on another task set")
@@ -90,9 +94,13 @@ def target(args: argparse.Namespace) -> tuple[Path, str]:
 def run_evaluation(args: argparse.Namespace) -> dict:
     if args.baseline:
         from bidexhd.algorithms.evaluate_baseline import evaluate_baseline
+        from bidexhd.sim.env_config import EnvConfig, apply_overrides
+        from bidexhd.utils.overrides import parse_override
 
+        env_config = apply_overrides(EnvConfig(), dict(parse_override(item) for item in args.env))
         return evaluate_baseline(args.baseline, args.taskset, group=args.group, episodes=args.episodes,
-                                 nthread=args.nthread, seed=args.seed, show_progress=not args.no_progress)
+                                 nthread=args.nthread, seed=args.seed, env_config=env_config,
+                                 show_progress=not args.no_progress)
     from bidexhd.algorithms.policy_kinds import evaluate_checkpoint
 
     return evaluate_checkpoint(args.checkpoint, taskset=args.taskset, episodes=args.episodes, nthread=args.nthread,
@@ -106,6 +114,8 @@ def check_arguments(args: argparse.Namespace) -> None:
                          "--checkpoint and --baseline are mutually exclusive")
     if args.baseline and not args.taskset:
         raise ValueError(f"--baseline {args.baseline} needs --taskset (the task set to run it on)")
+    if args.env and not args.baseline:
+        raise ValueError("--env applies to --baseline only: a checkpoint is evaluated in its training env config")
     if args.baseline and not args.out:
         raise ValueError(f"--baseline {args.baseline} needs --out (a baseline has no run directory)")
     if args.group is not None and not args.baseline:

@@ -41,7 +41,8 @@ def run(args: argparse.Namespace) -> int:
 
 
 def build_tasks_stage(stage: Stage, show_progress: bool) -> bool:
-    """The task suite's task set (real GRAB motions); with `pairs`, only that group from its first pairs.
+    """The task suite's task set (real GRAB motions); with `only_group`, only the taught group (its first `pairs`
+    pairs when given).
     Stage settings written before the rename name the suite "benchmark"; they are read too."""
     from bidexhd.assets.registry import AssetRegistry
     from bidexhd.cli.tasks import print_summary
@@ -51,13 +52,16 @@ def build_tasks_stage(stage: Stage, show_progress: bool) -> bool:
 
     registry, settings = AssetRegistry(), stage.settings
     definition, config = load_suite(settings["suite"] if "suite" in settings else settings["benchmark"]), None
-    if settings["pairs"] is not None:
+    pairs = settings["pairs"]
+    if settings.get("only_group", False) or pairs is not None:
         group = tuple(settings["group"])
-        kept = tuple(replace(g, pairs=g.pairs[: settings["pairs"]]) for g in definition.groups if g.key == group)
+        kept = tuple(replace(g, pairs=g.pairs[:pairs] if pairs is not None else g.pairs)
+                     for g in definition.groups if g.key == group)
         definition = replace(definition, groups=kept)
         # a handful of pairs: half of the valid ones Train, so the other half can test (splits are recomputed
         # over the tasks that pass validation, which may drop some: any 2 valid tasks still give a test task)
-        config = TaskBuildConfig(groups=[group], min_group_size_for_test=2, train_fraction=0.5)
+        config = (TaskBuildConfig(groups=[group]) if pairs is None else
+                  TaskBuildConfig(groups=[group], min_group_size_for_test=2, train_fraction=0.5))
     demos, failures = build_demonstrations(definition, registry, show_progress)
     taskset = build_taskset(demos, definition.name, registry, config, rejected=failures, show_progress=show_progress)
     print_summary(taskset)

@@ -25,8 +25,12 @@ class QuickstartBudget:
     """The teacher's EnvConfig.action_mode: the paper's absolute actions, which measured better than the residual
     mode at 30 CPU-minutes on this group (BENCHMARKS.md, "Demonstration-guided teachers"). Teachers get the CPU
     preset's physics assist over the first half of their iterations (ReproduceConfig.teacher_assist_share)."""
+    only_group: bool = True
+    """Build and validate only the taught group's tasks. Splits are taken within each group, so its tasks and
+    splits are the whole suite's; the other 45 tasks would cost ~85 s of replay validation and teach nothing here."""
     pairs: int | None = None
-    """Build only the group, from its first `pairs` suite pairs (None: the whole task suite, every group)."""
+    """Build only the group, from its first `pairs` suite pairs, split half Train (None: all its pairs, split as the
+    suite is)."""
     teacher_iterations: int
     teacher_envs: int
     teacher_net: tuple[int, ...]
@@ -74,7 +78,8 @@ def quickstart_stages(budget: QuickstartBudget, out: str | Path, suite: str = "g
     out = Path(out)
     taskset = out / "tasks.npz"
     config = quickstart_config(budget, taskset)
-    stages = [Stage("tasks", "tasks", out, {"suite": suite, "group": budget.group, "pairs": budget.pairs}),
+    stages = [Stage("tasks", "tasks", out, {"suite": suite, "group": budget.group, "pairs": budget.pairs,
+                                            "only_group": budget.only_group}),
               Stage("validate", "validate", out, {"taskset": str(taskset)})]
     plan = build_plan(config, out, groups=(budget.group,))
     report = plan[-1]

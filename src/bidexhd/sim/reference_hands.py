@@ -35,6 +35,7 @@ from scipy.ndimage import gaussian_filter1d
 from scipy.spatial.transform import Rotation, Slerp
 
 from bidexhd.sim import leap_constants as leap
+from bidexhd.sim.grasp_search import EpisodePaths, GraspAdjust, GraspSearchConfig, search_grasps
 from bidexhd.sim.retarget import RetargetConfig, Retargeter, floating_wrist
 from bidexhd.sim.scene import Scene
 from bidexhd.sim.stages import tracking_frequency
@@ -42,7 +43,7 @@ from bidexhd.tasks.taskset import Task, TaskSet
 from bidexhd.utils.cache import atomic_savez, cache_dir, digest
 from bidexhd.utils.rotations import matrix_to_quat, quat_distance, quat_to_matrix
 
-VERSION = 1
+VERSION = 3
 SIDE_JOINTS = leap.SIDE_DOF
 # Flexion joints of the LEAP hand (positive = closing); the abduction ("rot") joints are not squeezed.
 FLEXION = np.array([j for j, name in enumerate(leap.HAND_JOINTS) if not name.endswith("_rot")
@@ -83,6 +84,9 @@ class ReferenceConfig:
     180°) the bounded hinge rates leave the palm turned off its target for a few frames (BENCHMARKS.md)."""
     retarget: RetargetConfig = field(default_factory=RetargetConfig)
     """The retargeting the reference is built from."""
+    grasp_search: GraspSearchConfig = field(default_factory=GraspSearchConfig)
+    """Off by default: each side's placed grasp as the human's. On: the palm offset and closure that best hold the
+    object when stage 1 is replayed physically (sim/grasp_search.py)."""
 
 
 @dataclass
@@ -102,6 +106,8 @@ class ReferenceHands:
     reason: str = ""
     palm_error: dict[str, float] = field(default_factory=dict)
     """Over the tracked segment: median and max palm position (m) and rotation (rad) error, share missing."""
+    grasp: dict = field(default_factory=dict)
+    """With the grasp search: per side the human grasp's replay cost, the chosen grasp's, and its change."""
 
 
 def _pose(pos: np.ndarray, mat: np.ndarray) -> np.ndarray:
@@ -223,13 +229,26 @@ def _resample(values: np.ndarray, f: int) -> np.ndarray:
     return (1 - w) * values[low] + w * values[high]
 
 
+def carry_object_path(scene: Scene, task: Task, side: str, config: ReferenceConfig, rows: int) -> np.ndarray:
+    """(rows, 3): where one side's object is meant to be at each stage-1 row: its start pose until the carry, then
+    the carry's path to x̂_0, which ends on the last row (the carry closes every side's stage 1)."""
+    start = _start_pose(scene, side)
+    carried = _pose_path(start, _object_pose(task, side, task.reference), config.carry_speed,
+                         config.carry_turn_speed, scene.config.control_dt)
+    return np.stack([start[:3, 3]] * max(0, rows - len(carried)) + [c[:3, 3] for c in carried])[-rows:]
+
+
 def _side_reference(scene: Scene, task: Task, side: str, joints: np.ndarray, solver: _WristSolver, f: int,
-                    squeeze: np.ndarray, config: ReferenceConfig) -> tuple[np.ndarray, tuple[int, int], np.ndarray]:
-    """One side's (stage-1 rows, (approach end, grasp end), tracked rows), unsmoothed; see the module doc."""
+                    squeeze: np.ndarray, config: ReferenceConfig,
+                    adjust: GraspAdjust) -> tuple[np.ndarray, tuple[int, int], np.ndarray]:
+    """One side's (stage-1 rows, (approach end, grasp end), tracked rows), unsmoothed; see the module doc.
+    `adjust` moves the palm rigidly in its own frame from the grasp on and closes the flexion joints further."""
     dt, g = scene.config.control_dt, task.reference
     start = _start_pose(scene, side)
+    squeeze = squeeze + adjust.closure * (squeeze > 0)
     # the human's palm relative to the object, frames 0..g, placed on the object's simulated start pose
-    relative = [np.linalg.inv(_object_pose(task, side, k)) @ solver.palm(side, joints[k]) for k in range(g + 1)]
+    relative = [np.linalg.inv(_object_pose(task, side, k)) @ solver.palm(side, joints[k]) @ adjust.offset
+                for k in range(g + 1)]
     placed = [start @ r for r in relative]
     initial = scene.initial_qpos[scene.sides[side].qpos_adr].copy()
     rows = [initial]
@@ -257,7 +276,8 @@ def _side_reference(scene: Scene, task: Task, side: str, joints: np.ndarray, sol
     tracked = joints[g: task.end + 1].copy()
     previous = rows[-1][: leap.WRIST_DOF]
     for k in range(len(tracked)):  # keep the wrist branch continuous with the carry
-        tracked[k, : leap.WRIST_DOF] = previous = solver.solve(side, solver.palm(side, tracked[k]), previous)
+        palm = solver.palm(side, tracked[k]) @ adjust.offset
+        tracked[k, : leap.WRIST_DOF] = previous = solver.solve(side, palm, previous)
     tracked[:, leap.WRIST_DOF:] += squeeze[leap.WRIST_DOF:]
     return np.stack(rows), (approach_end, grasp_end), _resample(tracked, f)
 
@@ -275,12 +295,50 @@ def build_reference(scene: Scene, task: Task, config: ReferenceConfig | None = N
         return _failed(task, embodiment, "retargeting gave NaN or inf joints")
     solver = _WristSolver(scene, retargeter)
     f = tracking_frequency(1.0 / scene.config.control_dt, task.fps)
+
+    def build(adjusts: dict[str, GraspAdjust]) -> ReferenceHands:
+        return _assemble(scene, task, joints, solver, f, config, adjusts)
+
+    adjusts, grasp = {s: GraspAdjust() for s in leap.SIDES}, {}
+    if config.grasp_search.enabled:
+        adjusts, grasp = search_grasps(scene, lambda a: _rows(build(a)), episode_paths(scene, task, config),
+                                       config.grasp_search)
+    reference = build(adjusts)
+    reference.grasp = grasp
+    if not np.isfinite(np.concatenate([reference.stage1, reference.track])).all():
+        return _failed(task, embodiment, "the reference has NaN or inf joints")
+    reference.palm_error = palm_errors(solver, task, reference.track, f, config, adjusts)
+    if reference.palm_error["share_missing"] > config.palm_miss_share:
+        return _failed(task, embodiment, f"reference palms miss their targets in "
+                       f"{100 * reference.palm_error['share_missing']:.0f} % of tracked frames", reference.palm_error)
+    return reference
+
+
+def _rows(reference: ReferenceHands) -> tuple[np.ndarray, np.ndarray]:
+    return reference.stage1, reference.track
+
+
+def episode_paths(scene: Scene, task: Task, config: ReferenceConfig) -> EpisodePaths:
+    """Where the episode wants each side's object: the carry path, then the tracked demonstration."""
+    keys = [leap.HANDED_OBJECT[s] for s in leap.SIDES]
+
+    def carry(rows: int) -> np.ndarray:
+        return np.stack([carry_object_path(scene, task, s, config, rows) for s in leap.SIDES], axis=1)
+
+    return EpisodePaths(carry, np.stack([task.tracked(f"{k}_pos") for k in keys], axis=1),
+                        np.stack([task.trajectory[f"{k}_pos"][task.reference] for k in keys]),
+                        tracking_frequency(1.0 / scene.config.control_dt, task.fps))
+
+
+def _assemble(scene: Scene, task: Task, joints: dict[str, np.ndarray], solver: _WristSolver, f: int,
+              config: ReferenceConfig, adjusts: dict[str, GraspAdjust]) -> ReferenceHands:
+    """Both sides' smoothed reference from the retargeted joints, each side's grasp adjusted."""
     squeeze = np.zeros(SIDE_JOINTS)
     squeeze[FLEXION] = config.grip_squeeze
     stage1, track, segments = {}, {}, {}
     for side in leap.SIDES:
         stage1[side], segments[side], track[side] = _side_reference(scene, task, side, joints[side], solver, f,
-                                                                    squeeze, config)
+                                                                    squeeze, config, adjusts[side])
     # both sides share the stage-1 clock: pad the shorter approach with its first rows' pose
     length1 = max(len(stage1[s]) for s in leap.SIDES)
     for side in leap.SIDES:
@@ -292,16 +350,9 @@ def build_reference(scene: Scene, task: Task, config: ReferenceConfig | None = N
     grasp_end = max(s[1] for s in segments.values())
     whole = np.concatenate([np.stack([stage1[s] for s in leap.SIDES], 1), np.stack([track[s] for s in leap.SIDES], 1)])
     whole = _smooth(whole, scene, config)
-    reference = ReferenceHands(task.task_id, embodiment, whole[:length1], whole[length1:],
-                               {"approach": [0, approach_end], "grasp": [approach_end, grasp_end],
-                                "carry": [grasp_end, length1]}, True)
-    if not np.isfinite(whole).all():
-        return _failed(task, embodiment, "the reference has NaN or inf joints")
-    reference.palm_error = palm_errors(solver, task, reference.track, f, config)
-    if reference.palm_error["share_missing"] > config.palm_miss_share:
-        return _failed(task, embodiment, f"reference palms miss their targets in "
-                       f"{100 * reference.palm_error['share_missing']:.0f} % of tracked frames", reference.palm_error)
-    return reference
+    return ReferenceHands(task.task_id, scene.config.embodiment, whole[:length1], whole[length1:],
+                          {"approach": [0, approach_end], "grasp": [approach_end, grasp_end],
+                           "carry": [grasp_end, length1]}, True)
 
 
 def _smooth(whole: np.ndarray, scene: Scene, config: ReferenceConfig) -> np.ndarray:
@@ -319,17 +370,22 @@ def _smooth(whole: np.ndarray, scene: Scene, config: ReferenceConfig) -> np.ndar
     return out
 
 
-def palm_errors(solver: _WristSolver, task: Task, track: np.ndarray, f: int, config: ReferenceConfig) -> dict:
-    """Palm errors of the tracked rows against the demonstration's palm targets (frame ⌈k / f⌉ of the segment)."""
+def palm_errors(solver: _WristSolver, task: Task, track: np.ndarray, f: int, config: ReferenceConfig,
+                adjusts: dict[str, GraspAdjust] | None = None) -> dict:
+    """Palm errors of the tracked rows against the demonstration's palm targets (frame ⌈k / f⌉ of the segment),
+    each moved by its side's grasp adjust (the palm offset is meant)."""
     position, rotation = [], []
     quat = np.zeros(4)
+    offsets = {s: (adjusts[s].offset if adjusts else np.eye(4)) for s in leap.SIDES}
     for k in range(len(track)):
         frame = task.reference + math.ceil(k / f)
         for s, side in enumerate(leap.SIDES):
             palm = solver.palm(side, track[k, s])
-            position.append(np.linalg.norm(palm[:3, 3] - task.trajectory[f"{side}_palm_pos"][frame]))
+            target = _pose(task.trajectory[f"{side}_palm_pos"][frame],
+                           quat_to_matrix(task.trajectory[f"{side}_palm_quat"][frame])) @ offsets[side]
+            position.append(np.linalg.norm(palm[:3, 3] - target[:3, 3]))
             mujoco.mju_mat2Quat(quat, palm[:3, :3].ravel())
-            rotation.append(float(quat_distance(quat, task.trajectory[f"{side}_palm_quat"][frame])))
+            rotation.append(float(quat_distance(quat, matrix_to_quat(target[:3, :3]))))
     position, rotation = np.array(position).reshape(-1, 2), np.array(rotation).reshape(-1, 2)
     missing = ((position > config.palm_position_tolerance) | (rotation > config.palm_rotation_tolerance)).any(axis=1)
     return {"position_median": float(np.median(position)), "position_max": float(position.max()),
@@ -359,12 +415,13 @@ def reference_hands(taskset: TaskSet, task: Task, scene: Scene, config: Referenc
             with np.load(path, allow_pickle=False) as data:
                 meta = json.loads(str(data["meta"]))
                 return ReferenceHands(task.task_id, meta["embodiment"], data["stage1"], data["track"],
-                                      meta["segments"], meta["valid"], meta["reason"], meta["palm_error"])
+                                      meta["segments"], meta["valid"], meta["reason"], meta["palm_error"],
+                                      meta.get("grasp", {}))
         except (OSError, ValueError, KeyError):
             pass  # a damaged cache entry is rebuilt
     reference = build_reference(scene, task, config)
     meta = {"embodiment": reference.embodiment, "segments": reference.segments, "valid": reference.valid,
-            "reason": reference.reason, "palm_error": reference.palm_error}
+            "reason": reference.reason, "palm_error": reference.palm_error, "grasp": reference.grasp}
     if use_cache:
         atomic_savez(path, stage1=reference.stage1, track=reference.track, meta=np.array(json.dumps(meta)))
     return reference
