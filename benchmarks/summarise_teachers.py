@@ -15,7 +15,7 @@ from pathlib import Path
 
 def label(result: dict, path: Path) -> str:
     if result.get("policy") == "baseline":
-        return f"{result['algo']} baseline" + (" (searched grasps)" if result.get("grasp_search") else "")
+        return f"{result['algo']} baseline" + (" (searched grasps)" if "+grasps" in result["action_mode"] else "")
     mode = result.get("action_mode", "absolute")
     return f"{result['algo'].upper()} {mode}, it. {result['iteration']} ({path.stem.removeprefix('eval16_')})"
 

@@ -200,5 +200,8 @@ def test_cli_env_overrides_reach_the_baseline_env(tmp_path, capsys):
                  "--env", "reference.grasp_search.candidates=2", "--env", "reference.grasp_search.rounds=1"]) == 0
     capsys.readouterr()
     result = json.loads(out.read_text())
-    assert result["grasp_search"] is True and result["action_mode"] == "residual"
-    assert evaluate_baseline("hold", tiny_taskset(), group=GROUP, episodes=1, nthread=1)["grasp_search"] is False
+    assert result["action_mode"] == "residual+grasps"
+    assert evaluate_baseline("hold", tiny_taskset(), group=GROUP, episodes=1, nthread=1)["action_mode"] == "delta"
+    runs = load_runs([saved(result, "replay_grasps.json"), saved(hold_result(), "hold.json")])
+    table = baseline_table([r.evaluation for r in runs], taskset_info(tiny_taskset()))
+    assert [row[0] for row in table.rows] == ["hold-still baseline", "replay baseline, searched grasps"]

@@ -65,3 +65,21 @@ def test_a_students_mode_comes_from_its_run_config_and_names_its_tables(tmp_path
     assert RESIDUAL_IPPO + "," not in not_run
     unmatched = next(p for p in paragraphs if p.startswith("Evaluations that no table"))
     assert "delta/evaluation.json" in unmatched and "overrides" not in unmatched
+
+
+def test_a_teacher_around_searched_grasps_is_its_own_row_not_a_seed_of_the_residual_one(tmp_path):
+    from bidexhd.sim.env_config import EnvConfig, action_label
+
+    searched = EnvConfig(action_mode="residual")
+    searched.reference.grasp_search.enabled = True
+    assert action_label(searched) == "residual+grasps"
+    absolute = EnvConfig()
+    absolute.reference.grasp_search.enabled = True  # no residual: the searched grasps change nothing it does
+    assert action_label(absolute) == "absolute" and action_label(EnvConfig(action_mode="residual")) == "residual"
+    runs = [rf.teacher(tmp_path, "res", A, {"train": [[0.0, 0.0]]}, tasks="t", action_mode="residual"),
+            rf.teacher(tmp_path, "grasps", A, {"train": [[1.0, 1.0]]}, tasks="t", action_mode="residual+grasps")]
+    table = headline_table(evals_of(runs), None)
+    names = [row[0] for row in table.rows]
+    assert names[0] == RESIDUAL_IPPO and names[2] == "BiDexHD-IPPO, residual, searched grasps (ours: demo-guided)"
+    assert table.rows[0][2].startswith("0.00 [") and table.rows[2][2].startswith("100.00 [")  # not pooled
+    assert "searched grasps" in table.caption

@@ -35,7 +35,7 @@ from torch import Tensor
 from bidexhd.algorithms.evaluate import SCHEMA_VERSION, evaluate_splits, first_episode_metrics
 from bidexhd.algorithms.run_log import metric_keys
 from bidexhd.sim.env import BimanualEnv
-from bidexhd.sim.env_config import EnvConfig, without_training_aids
+from bidexhd.sim.env_config import EnvConfig, action_label, without_training_aids
 from bidexhd.tasks.fingerprint import taskset_fingerprint
 from bidexhd.tasks.taskset import SPLITS, Task, TaskSet
 
@@ -94,7 +94,6 @@ def evaluate_baseline(baseline: str, taskset: str | Path, *, group: Group | None
     chosen = {"group": list(group)} if group is not None else {}
     return {"schema_version": SCHEMA_VERSION, "policy": "baseline", "algo": baseline, "checkpoint": None,
             "iteration": 0, "env_steps": 0, **chosen, "groups": [list(g) for g in groups],
-            "action_mode": config.action_mode, "grasp_search": config.reference.grasp_search.enabled,
-            "taskset": str(taskset),
+            "action_mode": action_label(config), "taskset": str(taskset),
             "taskset_fingerprint": taskset_fingerprint(taskset), "thresholds": list(config.thresholds),
             "episodes_per_task": episodes, "deterministic": True, "splits": splits, "unseen": unseen}

@@ -8,7 +8,17 @@ from bidexhd.report import paper_numbers as paper
 from bidexhd.report.cells import CELL_NOTE, DEFAULT_EPSILON, HEADERS, NO_TASKS, metric_cells
 from bidexhd.report.consistency import TaskSetInfo
 from bidexhd.report.document import Table
-from bidexhd.report.rows import BASELINE_ROWS, MODE_SUFFIX, PAPER_K, RESIDUAL, TABLE1_ROWS, RowSpec, ran, select
+from bidexhd.report.rows import (
+    BASELINE_ROWS,
+    MODE_SUFFIX,
+    PAPER_K,
+    RESIDUAL,
+    RESIDUAL_GRASPS,
+    TABLE1_ROWS,
+    RowSpec,
+    ran,
+    select,
+)
 from bidexhd.report.runs import ABSOLUTE, Evaluation
 from bidexhd.tasks.taskset import SPLITS
 
@@ -38,11 +48,14 @@ def _rows(evals: Sequence[Evaluation], specs: Sequence[RowSpec], taskset: TaskSe
 def headline_table(evals: Sequence[Evaluation], taskset: TaskSetInfo | None,
                    epsilon: float = DEFAULT_EPSILON) -> Table | None:
     """Our Table 1 rows that ran, each followed by the paper's row; None if none ran."""
-    residual = any(spec.mode == RESIDUAL for spec in ran(evals, TABLE1_ROWS))
+    ran_modes = {spec.mode for spec in ran(evals, TABLE1_ROWS)}
     modes = (f"Rows named '…{MODE_SUFFIX[RESIDUAL]}': policies acting in the residual action mode (joint target = "
              "retargeted human reference + residual; students and BC: trained in that mode's env, e.g. distilled "
              "from such teachers), not in the paper; the paper row beside one is the paper's method of the same "
-             "name, in absolute mode. ") if residual else ""
+             "name, in absolute mode. ") if ran_modes & {RESIDUAL, RESIDUAL_GRASPS} else ""
+    if RESIDUAL_GRASPS in ran_modes:
+        modes += (f"'…{MODE_SUFFIX[RESIDUAL_GRASPS]}': the same around a reference whose grasps a physical search "
+                  "chose (sim/grasp_search.py). ")
     return _table(_rows(evals, TABLE1_ROWS, taskset, epsilon), "table1",
                   f"Table 1: r1 / r2 per split, ε_succ = ε_track = {epsilon:g}, ours beside the paper",
                   f"{AVERAGING} +DAgger rows: students with K = {PAPER_K}. Rows labelled '{paper.LABEL}' are the "
@@ -56,7 +69,8 @@ def baseline_table(evals: Sequence[Evaluation], taskset: TaskSetInfo | None,
     """The hold-still and replay baselines that were given; None if neither was."""
     return _table(_rows(evals, BASELINE_ROWS, taskset, epsilon), "baselines",
                   f"Baselines that learn nothing, ε = {epsilon:g}",
-                  "Hold-still: zero delta actions; replay: zero residual actions on the retargeted human motion. "
+                  "Hold-still: zero delta actions; replay: zero residual actions on the retargeted human motion "
+                  "(searched grasps: with the grasps a physical search chose, sim/grasp_search.py). "
                   f"What r1 / r2 the tasks give away for free. {AVERAGING}")
 
 

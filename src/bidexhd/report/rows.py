@@ -19,9 +19,12 @@ from bidexhd.report.runs import ABSOLUTE, Evaluation, Group, Run
 K_VALUES = (0, 1, 2, 5)
 PAPER_K = 5
 RESIDUAL = "residual"
-MODES = (ABSOLUTE, RESIDUAL)
+RESIDUAL_GRASPS = "residual+grasps"
+"""Residual mode around a reference whose grasps the physical search chose (EnvConfig.reference.grasp_search)."""
+MODES = (ABSOLUTE, RESIDUAL, RESIDUAL_GRASPS)
 """The action modes that have rows: the paper's first."""
-MODE_SUFFIX = {ABSOLUTE: "", RESIDUAL: ", residual (ours: demo-guided)"}
+MODE_SUFFIX = {ABSOLUTE: "", RESIDUAL: ", residual (ours: demo-guided)",
+               RESIDUAL_GRASPS: ", residual, searched grasps (ours: demo-guided)"}
 
 
 @dataclass(frozen=True)
@@ -67,7 +70,9 @@ IPPO_DAGGER = {spec.mode: spec for spec in STUDENT_ROWS if spec.paper == "BiDexH
 """Action mode → its BiDexHD-IPPO+DAgger row (K = 5)."""
 HOLD = RowSpec("hold-still baseline", lambda e: e.policy == "baseline" and e.algo == "hold")
 BASELINE_ROWS = (HOLD, RowSpec("replay baseline (zero residual)",
-                               lambda e: e.policy == "baseline" and e.algo == "replay"))
+                               lambda e: e.policy == "baseline" and e.algo == "replay" and e.mode != RESIDUAL_GRASPS),
+                 RowSpec("replay baseline, searched grasps",
+                         lambda e: e.policy == "baseline" and e.algo == "replay" and e.mode == RESIDUAL_GRASPS))
 K_ROWS = {mode: tuple(RowSpec(f"K = {k}", _student("ippo", mode, k), mode=mode) for k in K_VALUES) for mode in MODES}
 """Action mode → the K table's columns: IPPO-distilled students of each K."""
 

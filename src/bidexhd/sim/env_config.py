@@ -158,8 +158,10 @@ def without_training_aids(config: EnvConfig, **changes: Any) -> EnvConfig:
 
 def action_label(config: EnvConfig) -> str:
     """The action mode as evaluation files name it: the mode, with "+feedforward" where `track_feedforward` changes
-    what the actions mean (the report then gives it no paper row)."""
-    return config.action_mode + ("+feedforward" if config.track_feedforward else "")
+    what the actions mean (the report then gives it no paper row), and "+grasps" where a residual (zero residual:
+    the replayed reference) follows searched grasps (`reference.grasp_search`), not the human's."""
+    grasps = config.action_mode == "residual" and config.reference.grasp_search.enabled
+    return config.action_mode + ("+feedforward" if config.track_feedforward else "") + ("+grasps" if grasps else "")
 
 
 # The paper's names of the term weights (Table 3), the fields they were before the named terms: run directories
