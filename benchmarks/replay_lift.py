@@ -1,7 +1,7 @@
 """How often the physical replay of the reference hands (zero residual) lifts and carries the objects.
 
 Usage: .venv/bin/python benchmarks/replay_lift.py [--taskset T] [--reference '{"grip_squeeze": 0.35}']
-       [--env reference.grasp_search.enabled=true ...] [--group "(lift, vessel, figure)"] [--gravity 1.0]
+       [--env reference.grasp_search.enabled=true] [--group "(lift, vessel, figure)"] [--gravity 1.0]
        [--friction 1.0] [--per-task]
 Every valid Train task runs once (no reset noise) in residual mode with zero actions through its stage-1 reference.
 Printed per hand: the share of tasks whose object rose more than 3 cm at some step, and the share within 0.1 m of
@@ -18,11 +18,12 @@ import json
 import numpy as np
 import torch
 
+from bidexhd.cli.output import parse_group
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.env_config import EnvConfig, apply_overrides
 from bidexhd.sim.reference_hands import ReferenceConfig
 from bidexhd.tasks.taskset import TaskSet
-from bidexhd.utils.overrides import parse_override
+from bidexhd.utils.overrides import parse_overrides
 
 
 def replay_stage1(env: BimanualEnv) -> tuple[torch.Tensor, torch.Tensor]:
@@ -47,18 +48,19 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--taskset", default="tasks/grab_validated.npz")
     parser.add_argument("--reference", default="{}", help="ReferenceConfig fields as JSON")
-    parser.add_argument("--env", nargs="*", default=[], metavar="KEY=VALUE", help="EnvConfig overrides, dotted")
+    parser.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
+                        help="EnvConfig override, dotted for nested fields; repeatable")
     parser.add_argument("--group", default=None, help='one sub-task group, e.g. "(lift, vessel, figure)"')
     parser.add_argument("--gravity", type=float, default=1.0)
     parser.add_argument("--friction", type=float, default=1.0)
     parser.add_argument("--per-task", action="store_true")
     args = parser.parse_args()
     taskset = TaskSet.load(args.taskset)
-    tasks = [t for t in taskset.select(split="train") if args.group is None or str(tuple(t.group)).replace("'", "")
-             == args.group]
+    group = parse_group(args.group) if args.group else None
+    tasks = [t for t in taskset.select(split="train") if group is None or t.group == group]
     reference = dataclasses.replace(ReferenceConfig(), **json.loads(args.reference))
     config = EnvConfig(action_mode="residual", object_noise=0.0, reference=reference)
-    apply_overrides(config, dict(parse_override(item) for item in args.env))
+    apply_overrides(config, parse_overrides(args.env))
     env = BimanualEnv(taskset, len(tasks), nthread=2, config=config, tasks=tasks)
     for model in {id(m): m for m in env.physics.models}.values():
         model.opt.gravity[:] = model.opt.gravity * args.gravity

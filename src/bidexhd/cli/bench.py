@@ -35,10 +35,10 @@ def bench_env_command(args: argparse.Namespace) -> int:
     from bidexhd.sim.bench import bench_env
     from bidexhd.sim.env_config import EnvConfig, apply_overrides
     from bidexhd.tasks.taskset import TaskSet
-    from bidexhd.utils.overrides import parse_override
+    from bidexhd.utils.overrides import parse_overrides
 
     torch.set_num_threads(args.torch_threads)
-    config = apply_overrides(EnvConfig(), dict(parse_override(text) for text in args.env))
+    config = apply_overrides(EnvConfig(), parse_overrides(args.env))
 
     taskset = TaskSet.load(args.taskset)
     results = [bench_env(taskset, n, args.nthread, args.steps, args.repeats, config=config, backend=args.backend,

@@ -95,9 +95,9 @@ def run_evaluation(args: argparse.Namespace) -> dict:
     if args.baseline:
         from bidexhd.algorithms.evaluate_baseline import evaluate_baseline
         from bidexhd.sim.env_config import EnvConfig, apply_overrides
-        from bidexhd.utils.overrides import parse_override
+        from bidexhd.utils.overrides import parse_overrides
 
-        env_config = apply_overrides(EnvConfig(), dict(parse_override(item) for item in args.env))
+        env_config = apply_overrides(EnvConfig(), parse_overrides(args.env))
         return evaluate_baseline(args.baseline, args.taskset, group=args.group, episodes=args.episodes,
                                  nthread=args.nthread, seed=args.seed, env_config=env_config,
                                  show_progress=not args.no_progress)

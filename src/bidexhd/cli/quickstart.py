@@ -58,8 +58,9 @@ def build_tasks_stage(stage: Stage, show_progress: bool) -> bool:
         kept = tuple(replace(g, pairs=g.pairs[:pairs] if pairs is not None else g.pairs)
                      for g in definition.groups if g.key == group)
         definition = replace(definition, groups=kept)
-        # a handful of pairs: half of the valid ones Train, so the other half can test (splits are recomputed
-        # over the tasks that pass validation, which may drop some: any 2 valid tasks still give a test task)
+        # all pairs: the suite's own splits. A handful: half of the valid ones Train, so the other half can test
+        # (splits are recomputed over the tasks that pass validation, which may drop some: any 2 valid tasks still
+        # give a test task)
         config = (TaskBuildConfig(groups=[group]) if pairs is None else
                   TaskBuildConfig(groups=[group], min_group_size_for_test=2, train_fraction=0.5))
     demos, failures = build_demonstrations(definition, registry, show_progress)

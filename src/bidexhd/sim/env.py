@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 from collections.abc import Sequence
+from dataclasses import replace
 from typing import ClassVar, NamedTuple
 
 import numpy as np
@@ -158,7 +159,11 @@ class BimanualEnv:
         """Every env's reference joints (residual mode and reference-state starts); in residual mode also its next
         targets and the episode limits they need."""
         tasks = self.tasks[: self.num_envs]
-        references = [reference_hands(taskset, task, scene, self.config.reference)
+        reference_config = self.config.reference
+        if reference_config.grasp_search.enabled:  # the search replays this env's own stage switch
+            reference_config = replace(reference_config, grasp_search=replace(
+                reference_config.grasp_search, eps_succ=self.config.reward.eps_succ, u=self.config.u))
+        references = [reference_hands(taskset, task, scene, reference_config)
                       for task, scene in zip(tasks, scenes, strict=True)]
         initial = [np.stack([s.initial_qpos[getattr(s, side).qpos_adr] for side in SIDES]) for s in scenes]
         self.reference = build_reference_tensors(references, initial, self.num_envs, self.device)

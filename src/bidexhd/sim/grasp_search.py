@@ -48,9 +48,9 @@ class GraspSearchConfig:
     hold_steps: int = 20
     """Control steps stage 1 may overrun its reference before every further step without the switch costs ε_succ."""
     eps_succ: float = 0.1
-    """m: the stage switch's ε (keep it EnvConfig.reward.eps_succ)."""
+    """m: the stage switch's ε; the env sets it to its EnvConfig.reward.eps_succ."""
     u: int = 10
-    """Steps both objects must stay within ε_succ for the switch (keep it EnvConfig.u)."""
+    """Steps both objects must stay within ε_succ for the switch; the env sets it to its EnvConfig.u."""
     seed: int = 0
 
 

@@ -15,3 +15,8 @@ def parse_override(text: str) -> tuple[str, Any]:
         return key.strip(), json.loads(raw)
     except json.JSONDecodeError:
         return key.strip(), raw
+
+
+def parse_overrides(texts: list[str]) -> dict[str, Any]:
+    """Repeated `--env KEY=VALUE` flags as one mapping (the last of a repeated key wins)."""
+    return dict(parse_override(text) for text in texts)
