@@ -269,3 +269,31 @@ def test_fused_optimizer_is_the_loop_update_in_one_kernel():
         apart = max(float((pa - pb).detach().abs().max()) for pa, pb in zip(params_a, params_b, strict=True))
         moved = min(float((pa - s).detach().abs().max()) for pa, s in zip(params_a, start, strict=True))
         assert apart < 1e-6 and moved > 1e-4
+
+
+@pytest.mark.parametrize("algo", ["ippo", "ppo"])
+def test_critic_warmup_trains_the_critics_alone_then_everything(algo, tmp_path):
+    train_teacher(tiny_config(algo=algo, iterations=3, critic_warmup_iterations=2), tmp_path, show_progress=False)
+    uid = "both" if algo == "ppo" else "left"
+    first, second, third = (torch.load(tmp_path / "checkpoints" / f"iter_000000{i}.pt", weights_only=True)["modules"][uid]
+                            for i in (1, 2, 3))
+    for name, tensor in second["policy"].items():  # the second update still warms up: the policy does not move
+        assert torch.equal(tensor, first["policy"][name]), name
+    assert not torch.equal(first["value"]["value.weight"], second["value"]["value.weight"])  # the critic does
+    assert second["scheduler"]["_last_lr"] == [TeacherConfig().learning_rate]  # the adaptive step size waited
+    assert not torch.equal(second["policy"]["mean.weight"], third["policy"]["mean.weight"])
+    assert not torch.equal(second["policy"]["log_std"], third["policy"]["log_std"])
+
+
+def test_a_critic_learning_rate_keeps_the_critic_out_of_the_kl_schedule(tmp_path):
+    # a KL threshold no update stays under: every epoch divides the policies' step size by 1.5
+    config = tiny_config(critic_learning_rate=1e-3, desired_kl=1e-12, min_lr=1e-9)
+    train_teacher(config, tmp_path, show_progress=False)
+    modules = torch.load(latest_checkpoint(tmp_path), weights_only=True)["modules"]["left"]
+    policy_group, critic_group = modules["optimizer"]["param_groups"]
+    assert len(policy_group["params"]) == len(modules["policy"])  # the policy's tensors, log-std included
+    assert len(critic_group["params"]) == len(modules["value"])
+    epochs = config.iterations * config.learning_epochs
+    assert policy_group["lr"] == pytest.approx(config.learning_rate / 1.5 ** epochs)
+    assert critic_group["lr"] == 1e-3 and critic_group["fixed_lr"]
+    assert torch.load(latest_checkpoint(tmp_path), weights_only=True)["config"]["critic_learning_rate"] == 1e-3

@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -14,9 +15,9 @@ from skrl.multi_agents.torch.base import ExperimentCfg
 from skrl.multi_agents.torch.ippo import IPPO, IPPO_CFG
 from skrl.multi_agents.torch.mappo import MAPPO, MAPPO_CFG
 from skrl.resources.preprocessors.torch import RunningStandardScaler
-from skrl.resources.schedulers.torch import KLAdaptiveLR
 
 from bidexhd.algorithms.env_adapters import CentralisedEnv, MultiAgentEnv
+from bidexhd.algorithms.kl_schedule import PolicyKLAdaptiveLR, parameter_groups
 from bidexhd.algorithms.models import Policy, Value
 from bidexhd.algorithms.teacher_config import TeacherConfig
 from bidexhd.sim.env import BimanualEnv
@@ -44,9 +45,28 @@ class Teacher:
                 modules[uid]["scheduler"] = scheduler
         return modules
 
+    @contextmanager
+    def critic_only(self) -> Iterator[None]:
+        """Updates inside this block train the critics alone (`TeacherConfig.critic_warmup_iterations`): the
+        policies' parameters get no gradient, so the optimizers skip them, and the KL-adaptive step size is not
+        stepped (the frozen policies' KL is 0, which would raise it to max_lr for the first policy update)."""
+        agent = self.agent
+        policies = list(agent.policies.values()) if self.multi_agent else [agent.policy]
+        owner, name = (agent, "schedulers") if self.multi_agent else (agent, "scheduler")
+        saved = getattr(owner, name)
+        setattr(owner, name, {uid: None for uid in saved} if self.multi_agent else None)
+        for policy in policies:
+            policy.requires_grad_(False)
+        try:
+            yield
+        finally:
+            for policy in policies:
+                policy.requires_grad_(True)
+            setattr(owner, name, saved)
+
 
 def _common_cfg(config: TeacherConfig, experiment: ExperimentCfg) -> dict[str, Any]:
-    scheduler = {"learning_rate_scheduler": KLAdaptiveLR,
+    scheduler = {"learning_rate_scheduler": PolicyKLAdaptiveLR,
                  "learning_rate_scheduler_kwargs": {"kl_threshold": config.desired_kl, "min_lr": config.min_lr,
                                                     "max_lr": config.max_lr}} if config.kl_adaptive else {}
     return dict(rollouts=config.rollouts, learning_epochs=config.learning_epochs, mini_batches=config.mini_batches,
@@ -87,7 +107,7 @@ def _centralised_ppo(config: TeacherConfig, env: BimanualEnv, common: dict[str, 
                 observation_space=view.observation_space, action_space=view.action_space, device=device, cfg=cfg)
     agent.init()
     agent.optimizer, agent.scheduler = _rebuilt_optimizer(config, agent.optimizer, cfg.learning_rate_scheduler[0],
-                                                          cfg.learning_rate_scheduler_kwargs[0])
+                                                          cfg.learning_rate_scheduler_kwargs[0], agent.policy)
     agent.checkpoint_modules["optimizer"] = agent.optimizer
     return Teacher(agent, view, multi_agent=False)
 
@@ -129,7 +149,7 @@ def _per_hand(shared: bool) -> Builder:
         for uid in view.possible_agents:
             agent.optimizers[uid], agent.schedulers[uid] = _rebuilt_optimizer(
                 config, agent.optimizers[uid], agent.cfg.learning_rate_scheduler[uid][0],
-                agent.cfg.learning_rate_scheduler_kwargs[uid][0])
+                agent.cfg.learning_rate_scheduler_kwargs[uid][0], agent.policies[uid])
             agent.checkpoint_modules[uid]["optimizer"] = agent.optimizers[uid]
         return Teacher(agent, view, multi_agent=True)
 
@@ -142,12 +162,14 @@ TEACHER_ALGORITHMS: dict[str, Builder] = {"ippo": _per_hand(shared=False), "ppo"
 `teacher_config.Algo`."""
 
 
-def _rebuilt_optimizer(config: TeacherConfig, adam: torch.optim.Optimizer, scheduler_class, scheduler_kwargs: dict):
+def _rebuilt_optimizer(config: TeacherConfig, adam: torch.optim.Optimizer, scheduler_class, scheduler_kwargs: dict,
+                       policy: torch.nn.Module):
     """skrl always builds a torch.optim.Adam with torch's per-tensor loop. The same parameters and step size in the
     configured optimizer: Adam, or the paper's AdamW (appendix, IPPO hyper-parameters; torch's default weight decay
-    0.01), with `fused_optimizer` its single-kernel update, and the scheduler rebuilt on it."""
+    0.01), with `fused_optimizer` its single-kernel update, the critic in a group of its own when it has its own
+    step size (`critic_learning_rate`), and the scheduler rebuilt on it."""
     group = adam.param_groups[0]
     kind = torch.optim.AdamW if config.optimizer == "adamw" else torch.optim.Adam
-    rebuilt = kind([p for g in adam.param_groups for p in g["params"]], lr=group["lr"], betas=group["betas"],
-                   eps=group["eps"], fused=config.fused_optimizer or None)
+    groups = parameter_groups([p for g in adam.param_groups for p in g["params"]], policy, config.critic_learning_rate)
+    rebuilt = kind(groups, lr=group["lr"], betas=group["betas"], eps=group["eps"], fused=config.fused_optimizer or None)
     return rebuilt, (scheduler_class(rebuilt, **scheduler_kwargs) if scheduler_class is not None else None)

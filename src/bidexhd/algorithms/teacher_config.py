@@ -44,11 +44,19 @@ class TeacherConfig:
     init_std: float = 0.64
     """Initial action std. The public code sets 0.8 but passes the variance as the Cholesky factor, so it explores
     with 0.8² = 0.64; we keep the exploration it was tuned with."""
+    critic_warmup_iterations: int = 0
+    """Ours, not in the paper: for this many first iterations only the critics learn; the policies and their
+    log-stds stay at their initial values and the adaptive step size waits. With residual actions the initial
+    policy is the replay, and updates steered by an untrained critic walk it away from the replay before the
+    advantages mean anything (residual RL's critic burn-in)."""
     normalize_observations: bool = True
     """Standardise observations (and MAPPO's state) with skrl's RunningStandardScaler (public code: running
     mean/std on the observations)."""
     learning_rate: float = 3e-4
     """Adam step size at the start (paper and public code)."""
+    critic_learning_rate: float | None = None
+    """Ours, not in the paper: the critics' own fixed step size; None: they share the policies' KL-adaptive one
+    (public code). On 2 cores the policies' KL keeps that step size at 1e-5–1e-4, which starves the critics."""
     optimizer: Literal["adam", "adamw"] = "adam"
     """adam: the public code's (and skrl's) Adam, which every measured CPU run used; adamw: the paper's appendix
     table (AdamW, torch's default weight decay 0.01), used by `reproduce --config paper`."""
@@ -117,7 +125,7 @@ class TeacherConfig:
     def _check_ranges(self) -> None:
         check_counts(self, ("num_envs", "iterations", "rollouts", "learning_epochs", "mini_batches"))
         check_counts(self, ("nthread", "torch_threads"), optional=True)
-        check_counts(self, ("checkpoint_interval", "seed"), minimum=0)
+        check_counts(self, ("checkpoint_interval", "seed", "critic_warmup_iterations"), minimum=0)
         check_sizes(self, "hidden_sizes")
         for name in ("init_std", "learning_rate", "desired_kl", "min_lr", "ratio_clip"):
             check_number(self, name, above=0)
@@ -127,6 +135,7 @@ class TeacherConfig:
         for name in ("value_clip", "entropy_loss_scale", "value_loss_scale", "grad_norm_clip"):
             check_number(self, name, minimum=0)
         check_number(self, "cpu_budget_minutes", above=0, optional=True)
+        check_number(self, "critic_learning_rate", above=0, optional=True)
         self.env_config()  # a bad --env override fails here, before the task set is read
 
     @property

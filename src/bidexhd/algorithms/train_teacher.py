@@ -12,6 +12,7 @@ observation scalers pool their statistics over the ranks.
 
 from __future__ import annotations
 
+from contextlib import nullcontext
 from dataclasses import replace
 from pathlib import Path
 from typing import Any, ClassVar
@@ -89,7 +90,9 @@ class SkrlTeacher:
                 observations=self.obs, states=self.states, actions=actions, rewards=rewards,
                 next_observations=next_obs, next_states=next_states, terminated=terminated, truncated=truncated,
                 infos=info, timestep=timestep, timesteps=self.timesteps)
-        self.teacher.agent.post_interaction(timestep=timestep, timesteps=self.timesteps)  # the update, after the last
+        warming_up = timestep // self.rollouts < self.config.critic_warmup_iterations
+        with self.teacher.critic_only() if warming_up else nullcontext():  # the update, after the iteration's last step
+            self.teacher.agent.post_interaction(timestep=timestep, timesteps=self.timesteps)
         self.obs, self.states = next_obs, next_states
 
     def update(self) -> dict[str, float]:
