@@ -275,8 +275,8 @@ def test_fused_optimizer_is_the_loop_update_in_one_kernel():
 def test_critic_warmup_trains_the_critics_alone_then_everything(algo, tmp_path):
     train_teacher(tiny_config(algo=algo, iterations=3, critic_warmup_iterations=2), tmp_path, show_progress=False)
     uid = "both" if algo == "ppo" else "left"
-    first, second, third = (torch.load(tmp_path / "checkpoints" / f"iter_000000{i}.pt", weights_only=True)["modules"][uid]
-                            for i in (1, 2, 3))
+    checkpoints = [tmp_path / "checkpoints" / f"iter_000000{i}.pt" for i in (1, 2, 3)]
+    first, second, third = (torch.load(c, weights_only=True)["modules"][uid] for c in checkpoints)
     for name, tensor in second["policy"].items():  # the second update still warms up: the policy does not move
         assert torch.equal(tensor, first["policy"][name]), name
     assert not torch.equal(first["value"]["value.weight"], second["value"]["value.weight"])  # the critic does
