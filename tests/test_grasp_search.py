@@ -122,3 +122,18 @@ def test_the_cache_keeps_the_chosen_grasp():
     plain = rh.reference_hands(taskset(), task, scene)
     assert plain.grasp == {}
     assert rh.cache_key(taskset(), task, scene, config) != rh.cache_key(taskset(), task, scene, rh.ReferenceConfig())
+
+
+def test_a_searched_grasp_out_of_the_wrists_reach_falls_back_to_the_human_grasp(monkeypatch):
+    scene, task = scene_and_task()
+    far = np.eye(4)
+    far[:3, 3] = 2.0  # 3.5 m from the human palm: no wrist reaches it, so its palms miss every target
+    summary = {s: {"human_cost_m": 0.1, "cost_m": 0.05} for s in leap.SIDES}
+    monkeypatch.setattr(rh, "search_grasps", lambda *args: ({s: GraspAdjust(offset=far) for s in leap.SIDES}, summary))
+    config = rh.ReferenceConfig(grasp_search=SMALL)
+    kept = rh.build_reference(scene, task, config)
+    human = rh.build_reference(scene, task, rh.ReferenceConfig())
+    assert kept.valid and human.valid
+    np.testing.assert_array_equal(kept.stage1, human.stage1)
+    np.testing.assert_array_equal(kept.track, human.track)
+    assert "palms miss their targets" in kept.grasp["fallback"] and kept.grasp["left"] == summary["left"]

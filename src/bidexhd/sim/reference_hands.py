@@ -107,7 +107,8 @@ class ReferenceHands:
     palm_error: dict[str, float] = field(default_factory=dict)
     """Over the tracked segment: median and max palm position (m) and rotation (rad) error, share missing."""
     grasp: dict = field(default_factory=dict)
-    """With the grasp search: per side the human grasp's replay cost, the chosen grasp's, and its change."""
+    """With the grasp search: per side the human grasp's replay cost, the chosen grasp's, and its change; and
+    "fallback", the reason, where the searched grasp's reference failed its checks and the human grasp's passed."""
 
 
 def _pose(pos: np.ndarray, mat: np.ndarray) -> np.ndarray:
@@ -299,18 +300,29 @@ def build_reference(scene: Scene, task: Task, config: ReferenceConfig | None = N
     def build(adjusts: dict[str, GraspAdjust]) -> ReferenceHands:
         return _assemble(scene, task, joints, solver, f, config, adjusts)
 
-    adjusts, grasp = {s: GraspAdjust() for s in leap.SIDES}, {}
-    if config.grasp_search.enabled:
-        adjusts, grasp = search_grasps(scene, lambda a: _rows(build(a)), episode_paths(scene, task, config),
-                                       config.grasp_search)
-    reference = build(adjusts)
+    def checked(adjusts: dict[str, GraspAdjust]) -> ReferenceHands:
+        reference = build(adjusts)
+        if not np.isfinite(np.concatenate([reference.stage1, reference.track])).all():
+            return _failed(task, embodiment, "the reference has NaN or inf joints")
+        reference.palm_error = palm_errors(solver, task, reference.track, f, config, adjusts)
+        if reference.palm_error["share_missing"] > config.palm_miss_share:
+            return _failed(task, embodiment, f"reference palms miss their targets in "
+                           f"{100 * reference.palm_error['share_missing']:.0f} % of tracked frames",
+                           reference.palm_error)
+        return reference
+
+    human = {s: GraspAdjust() for s in leap.SIDES}
+    if not config.grasp_search.enabled:
+        return checked(human)
+    adjusts, grasp = search_grasps(scene, lambda a: _rows(build(a)), episode_paths(scene, task, config),
+                                   config.grasp_search)
+    reference = checked(adjusts)
+    if not reference.valid:  # the offset palms may leave the wrist's reach: keep the human grasp if it passes
+        fallback = checked(human)
+        if fallback.valid:
+            grasp = {**grasp, "fallback": f"the searched grasp failed the check ({reference.reason}): human grasp kept"}
+            reference = fallback
     reference.grasp = grasp
-    if not np.isfinite(np.concatenate([reference.stage1, reference.track])).all():
-        return _failed(task, embodiment, "the reference has NaN or inf joints")
-    reference.palm_error = palm_errors(solver, task, reference.track, f, config, adjusts)
-    if reference.palm_error["share_missing"] > config.palm_miss_share:
-        return _failed(task, embodiment, f"reference palms miss their targets in "
-                       f"{100 * reference.palm_error['share_missing']:.0f} % of tracked frames", reference.palm_error)
     return reference
 
 
