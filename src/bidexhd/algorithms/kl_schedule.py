@@ -3,8 +3,9 @@
 skrl's `KLAdaptiveLR` scales every parameter group of the optimizer by the policy's KL. The teachers' optimizer
 holds the policy and the critic together, so a policy whose KL runs high throttles its critic too: on the 2-core
 runs (64 envs, 512 samples per update) the step size sat at 1e-5–1e-4 for the whole run while the value loss stayed
-at 1–30 (BENCHMARKS.md, "Residual teachers that drift from the replay", session 11). With `TeacherConfig.critic_learning_rate` the
-critic's parameters form their own group, marked `fixed_lr`, which this schedule leaves at its step size.
+at 1–30 (BENCHMARKS.md, "Residual teachers that drift from the replay", session 11). With
+`TeacherConfig.critic_learning_rate` the critic's parameters form their own group, marked `fixed_lr`, which this
+schedule leaves at its step size.
 """
 
 from __future__ import annotations
