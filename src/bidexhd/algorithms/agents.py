@@ -52,9 +52,9 @@ class Teacher:
         stepped (the frozen policies' KL is 0, which would raise it to max_lr for the first policy update)."""
         agent = self.agent
         policies = list(agent.policies.values()) if self.multi_agent else [agent.policy]
-        owner, name = (agent, "schedulers") if self.multi_agent else (agent, "scheduler")
-        saved = getattr(owner, name)
-        setattr(owner, name, {uid: None for uid in saved} if self.multi_agent else None)
+        name = "schedulers" if self.multi_agent else "scheduler"
+        saved = getattr(agent, name)
+        setattr(agent, name, {uid: None for uid in saved} if self.multi_agent else None)
         for policy in policies:
             policy.requires_grad_(False)
         try:
@@ -62,7 +62,7 @@ class Teacher:
         finally:
             for policy in policies:
                 policy.requires_grad_(True)
-            setattr(owner, name, saved)
+            setattr(agent, name, saved)
 
 
 def _common_cfg(config: TeacherConfig, experiment: ExperimentCfg) -> dict[str, Any]:
