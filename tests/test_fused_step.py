@@ -109,7 +109,8 @@ def test_the_fused_step_matches_the_torch_step_through_stages_metrics_and_resets
     {"use_stage1": False, "free_steps": 7}, {"use_grasp_centre": False}, {"use_bonus": False},
     {"gate": "or", "lambda_w": 0.3}, {"quat_distance": "cosine", "align_in_stage2": False},
     {"scales": RewardScales(appro=2.0, lift=0.0, bonus=3.0, track=0.5)},
-    {"scales": RewardScales(contact=1.5), "contact_distance": 0.3}, {"align_to_track": True}])
+    {"scales": RewardScales(contact=1.5), "contact_distance": 0.3}, {"align_to_track": True},
+    {"scales": RewardScales(action=0.7)}])
 def test_the_fused_step_follows_every_reward_switch(changes):
     assert_same_rollout(loose_config(**changes), num_envs=3, steps=60)
 

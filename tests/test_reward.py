@@ -30,6 +30,7 @@ def scene(**overrides):
         initial_pos=t((0, 0, 0)),
         track_target=t((0, 0, 0.25)),
         stage2=torch.tensor([True]),
+        action=t((0.5, -1.0, 0.0, 0.0)),
     )
     inputs.update(overrides)
     return inputs
@@ -47,6 +48,7 @@ def test_every_term_matches_the_hand_computed_values():
     r_align = 0.5 * r_appro + 1.0 * r_lift + 1.0 * r_bonus
     r_track = math.exp(-15.0 * 0.1)
     expected = dict(r_appro=r_appro, r_lift=r_lift, r_bonus=r_bonus, r_align=r_align, r_track=r_track,
+                    r_action=-(0.25 + 1.0) / 4,
                     r_total=r_align + 1.0 * r_track, d_wrist=0.1, d_tips=0.3, d_ref=0.05, d_init=0.2,
                     d_quat=math.pi / 2, d_track=0.1)
     for key, number in expected.items():
@@ -204,14 +206,15 @@ def test_batched_shapes_devices_and_independence(device):
     inputs = dict(wrist_pos=rand(n, 3), fingertip_pos=rand(n, 4, 3), grasp_centre=rand(n, 3, scale=0.05),
                   object_pos=rand(n, 3, scale=0.1), object_quat=rand(n, 4, scale=1.0), reference_pos=rand(n, 3),
                   reference_quat=rand(n, 4, scale=1.0), initial_pos=rand(n, 3), track_target=rand(n, 3),
-                  stage2=(torch.arange(n) % 2 == 0).to(device))
-    out = side_reward(RewardConfig(gate="or"), **inputs)
+                  stage2=(torch.arange(n) % 2 == 0).to(device), action=rand(n, 22, scale=0.5))
+    config = RewardConfig(gate="or", scales=RewardScales(action=0.5))
+    out = side_reward(config, **inputs)
     for key, tensor in out.items():
         assert tensor.shape == (n,) and tensor.device.type == device, key
         assert torch.isfinite(tensor.double()).all(), key
     assert out["r_total"].dtype == torch.float32
     for i in range(n):  # every env is scored on its own rows only
-        single = side_reward(RewardConfig(gate="or"), **{k: v[i:i + 1] for k, v in inputs.items()})
+        single = side_reward(config, **{k: v[i:i + 1] for k, v in inputs.items()})
         torch.testing.assert_close(single["r_total"], out["r_total"][i:i + 1])
 
 
@@ -230,6 +233,22 @@ def test_the_contact_term_pays_a_palm_at_the_grasp_centre_with_its_own_weight():
     assert value(out, "r_total") == pytest.approx(value(default, "r_total") + 2.0)
     weighted.use_stage1 = False
     assert value(side_reward(weighted, **scene()), "r_contact") == 0.0  # a stage-1 term
+
+
+def test_the_action_term_prices_every_step_away_from_zero_action_with_its_own_weight():
+    """r_action = −mean a² (in residual mode, the distance from the replay): weight 0 by default, paid in both
+    stages, outside r_align, and with the stage-1 ablation too."""
+    default = side_reward(RewardConfig(), **scene())
+    assert value(side_reward(RewardConfig(), **scene(action=t((0.0,) * 4))), "r_action") == 0.0
+    weighted = RewardConfig(scales=RewardScales(action=2.0))
+    for stage2 in (True, False):
+        base = side_reward(RewardConfig(), **scene(stage2=torch.tensor([stage2])))
+        out = side_reward(weighted, **scene(stage2=torch.tensor([stage2])))
+        assert value(out, "r_align") == value(base, "r_align")
+        assert value(out, "r_total") == pytest.approx(value(base, "r_total") - 2.0 * 0.3125)
+    assert value(default, "r_total") == pytest.approx(value(side_reward(weighted, **scene()), "r_total") + 0.625)
+    ablated = RewardConfig(scales=RewardScales(action=2.0), use_stage1=False)
+    assert value(side_reward(ablated, **scene()), "r_action") == pytest.approx(-0.3125)
 
 
 def test_the_kernel_parameters_are_generated_from_every_config_field():

@@ -540,7 +540,8 @@ class BimanualEnv:
             self.config.reward, wrist_pos=q["palm_pos"], fingertip_pos=q["fingertips"], grasp_centre=q["centre"],
             object_pos=q["obj_pos"], object_quat=q["obj_quat"], reference_pos=data.reference_pos,
             reference_quat=data.reference_quat, initial_pos=self.initial_obj_pos, track_target=track_target,
-            stage2=self._stage2_rows(), geometric_centre=q["centre"], track_quat=data.track_quat[self._rows, index])
+            stage2=self._stage2_rows(), action=self.prev_action, geometric_centre=q["centre"],
+            track_quat=data.track_quat[self._rows, index])
         # every threshold on its own stage clock (metrics.py), not the env's
         self.metrics.update(reference_distance[:n], reference_distance[n:], q["obj_pos"], data.track_pos,
                             data.track_length, data.tracking_frequency)

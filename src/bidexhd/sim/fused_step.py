@@ -5,14 +5,15 @@ step on the state read, the two-stage reward, the stage machine, r1/r2 and the o
 batch size, against ~2.6 ms of physics for 16 worlds (BENCHMARKS.md). This module does the same work in one
 numba-compiled pass over the envs, writing into numpy arrays that torch views without copying.
 
-The reward terms and their weights are not repeated here: `reward.TERMS` holds each term's value function, mask and
-group, and this module compiles those same functions with scalar primitives (`_scalar_term`) and loops over them by
-index; the reward's parameters are `reward.kernel_params`, generated from RewardConfig's fields. The distances the
-terms read (`reward.RewardInputs`), the stage machine, r1/r2 and the observations are computed here again as scalar
-loops: the torch code (`reward.side_reward`, `StageTracker`, `EpisodeMetrics`, `observations.side_observation`)
-stays their definition (it runs on the Warp backend and with `EnvConfig.fused_cpu_step=False`), and
-tests/test_fused_step.py asserts that both give the same observations, rewards, stages, terminations and metrics,
-step by step, on real tasks and on every ablation switch.
+Not repeated here, but compiled from the torch path's own functions (`_scalar_version`: the same code, the
+primitives of sim/elementwise.py rebound to scalar ones): the reward terms and their weights (`reward.TERMS`, looped
+over by index, their parameters `reward.kernel_params`, generated from RewardConfig's fields), the stage machine and
+its clocks (`stages.stage_transition`, `raw_tracking_index`, `tracking_index`, `reference_frame`) and the metrics'
+per-threshold clocks (`metrics.threshold_clock`, `commit_index`). What is still written here again as scalar
+loops: the distances the terms read (`reward.RewardInputs`), the state read and the observations; the torch code
+(`reward.side_reward`, `observations.side_observation`) stays their definition (it runs on the Warp backend and with
+`EnvConfig.fused_cpu_step=False`), and tests/test_fused_step.py asserts that both give the same observations,
+rewards, stages, terminations and metrics, step by step, on real tasks and on every ablation switch.
 
 Rows follow the env's stacking: row i is env i's left hand, row N + i its right hand.
 """
@@ -28,7 +29,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from bidexhd.sim import leap_constants, observation_layout, reward
+from bidexhd.sim import elementwise, leap_constants, metrics, observation_layout, reward, stages
 from bidexhd.sim.observation_layout import (
     FIXED_BLOCKS,
     JOINTS,
@@ -178,19 +179,30 @@ def _where(condition, x, y):
 
 
 SCALAR_PRIMITIVES = {"maximum": _maximum, "minimum": _minimum, "exp": _exp, "where": _where}
-"""The scalar bindings of reward.py's primitives (its torch ones work on batches)."""
+"""The scalar bindings of sim/elementwise.py's primitives (its torch ones work on batches)."""
+assert set(SCALAR_PRIMITIVES) == {name for name in dir(elementwise) if not name.startswith("_")} - {
+    "annotations", "torch"}, "every primitive of sim/elementwise.py needs a scalar binding here"
 
 
-def _scalar_term(value):
-    """A TERMS value function compiled for one row: the same code, reward.py's primitives bound to scalar ones."""
-    namespace = {**value.__globals__, **SCALAR_PRIMITIVES}
-    return numba.njit(inline="always")(types.FunctionType(value.__code__, namespace, value.__name__))
+def _scalar_version(function, **calls):
+    """A torch-path function compiled for one row: the same code, the elementwise primitives bound to scalar ones
+    and the functions it calls (`calls`: name -> their scalar version) to those."""
+    namespace = {**function.__globals__, **SCALAR_PRIMITIVES, **calls}
+    return numba.njit(inline="always")(types.FunctionType(function.__code__, namespace, function.__name__))
+
+
+_stage_transition = _scalar_version(stages.stage_transition)
+_raw_tracking_index = _scalar_version(stages.raw_tracking_index)
+_tracking_index = _scalar_version(stages.tracking_index, raw_tracking_index=_raw_tracking_index)
+_reference_frame = _scalar_version(stages.reference_frame)
+_threshold_clock = _scalar_version(metrics.threshold_clock)
+_commit_index = _scalar_version(metrics.commit_index)
 
 
 def _compile_term_values():
     """(RewardInputs, KernelParams) -> every term's paid value in TERMS order, one compiled function. Generated:
     numba loops over a tuple of values by index, not over a tuple of functions."""
-    namespace = {f"value{k}": _scalar_term(term.value) for k, term in enumerate(TERMS)}
+    namespace = {f"value{k}": _scalar_version(term.value) for k, term in enumerate(TERMS)}
     values = ", ".join(f"value{k}(f, c) if f.{term.paid} else 0.0" for k, term in enumerate(TERMS))
     exec(f"def term_values(f, c):\n    return ({values},)\n", namespace)
     return numba.njit(inline="always")(namespace["term_values"])
@@ -266,9 +278,9 @@ def _quat_angle(qa, qb) -> float:
 
 
 @numba.njit(cache=True)
-def _reward_row(p, q, row, task, d_ref, stage2, index, terms):
-    """The reward terms of one row (reward.side_reward), whose object is d_ref from its reference: the inputs here,
-    the terms and their weights from reward.TERMS."""
+def _reward_row(p, q, row, task, d_ref, stage2, index, action, terms):
+    """The reward terms of one row (reward.side_reward), whose object is d_ref from its reference and whose clipped
+    action is action[row]: the inputs here, the terms and their weights from reward.TERMS."""
     r, s = p.reward, SENSOR_START
     cx, cy, cz = q[row, CENTRE_START], q[row, CENTRE_START + 1], q[row, CENTRE_START + 2]
     d_wrist = _distance(q[row, s + PALM], q[row, s + PALM + 1], q[row, s + PALM + 2], cx, cy, cz)
@@ -290,9 +302,12 @@ def _reward_row(p, q, row, task, d_ref, stage2, index, terms):
     aim = task.track_quat[row, index] if to_track else task.reference_quat[row]
     angle = _quat_angle(q[row, s + OBJ_QUAT : s + OBJ_QUAT + QUAT_SIZE], aim)
     d_quat = 1.0 - math.cos(angle) if r.quat_distance == QUAT_COSINE else angle
+    action_sq = 0.0
+    for j in range(action.shape[1]):
+        action_sq += action[row, j] * action[row, j]
     paid = (r.align_in_stage2 or not stage2) and r.use_stage1
-    inputs = RewardInputs(d_wrist, d_tips, d_ref, d_init, d_quat, d_track, paid, gate and paid,
-                          d_ref <= r.eps_succ and paid and r.use_bonus, stage2)
+    inputs = RewardInputs(d_wrist, d_tips, d_ref, d_init, d_quat, d_track, action_sq / action.shape[1], paid,
+                          gate and paid, d_ref <= r.eps_succ and paid and r.use_bonus, stage2, True)
     values = _term_values(inputs, r)
     side, env = divmod(row, terms.shape[2])
     align, track = 0.0, 0.0
@@ -326,24 +341,17 @@ def _off_track(p, q, row, task, index) -> bool:
 
 
 @numba.njit(cache=True)
-def _raw_index(st, task, env) -> int:
-    offset = max(st.step[env] - st.reach_step[env], 0)
-    return (offset + task.frequency[env] - 1) // task.frequency[env]
-
-
-@numba.njit(cache=True)
-def _reference_row(ref, st, env, n, ahead):
+def _reference_row(ref, st, env, ahead):
     """Row index into stage1 (stage 1) or track (stage 2) of env `env`, `ahead` steps on (reference_tensors)."""
-    if st.stage2[env]:
-        return min(max(st.step[env] + ahead - st.reach_step[env], 0), ref.track_length[env] - 1)
-    return min(st.step[env] + ahead, ref.stage1_length[env] - 1)
+    return _reference_frame(st.step[env], st.reach_step[env], st.stage2[env], ahead, ref.stage1_length[env],
+                            ref.track_length[env])
 
 
 @numba.njit(cache=True)
 def _write_reference(ref, st, env, n, lay, obs):
     """Residual mode: the next step's reference targets of env `env`, and both rows' scaled current and next
     reference joints at the end of their observations."""
-    now, ahead = _reference_row(ref, st, env, n, 0), _reference_row(ref, st, env, n, 1)
+    now, ahead = _reference_row(ref, st, env, 0), _reference_row(ref, st, env, 1)
     source = ref.track if st.stage2[env] else ref.stage1
     start = obs.shape[1] - REFERENCE_SIZE
     for side in range(2):
@@ -359,7 +367,7 @@ def _write_reference(ref, st, env, n, lay, obs):
 def _write_feedforward(ref, st, env, n):
     """track_feedforward: env `env`'s wrist displacement from its origin row to the next control step's tracked row
     (reference_tensors.feedforward_displacement)."""
-    ahead = _reference_row(ref, st, env, n, 1)
+    ahead = _reference_row(ref, st, env, 1)
     origin = min(ref.origin[env], ref.track_length[env] - 1)
     for side in range(2):
         row = side * n + env
@@ -414,22 +422,18 @@ def post_step(advance, state, sensors, p, lay, task, st, me, prev_action, out, b
             d_ref[side] = _distance(out.quantities[row, o], out.quantities[row, o + 1], out.quantities[row, o + 2],
                                     ref[0], ref[1], ref[2])
         if advance:  # StageTracker.update
-            st.step[env] += 1
             both = d_ref[0] <= p.reward.eps_succ and d_ref[1] <= p.reward.eps_succ
-            st.consecutive[env] = st.consecutive[env] + 1 if both else 0
-            reached = st.consecutive[env] >= p.u if p.free_steps < 0 else st.step[env] >= p.free_steps
-            if reached and not st.stage2[env]:
-                st.reach_step[env] = st.step[env]
-                st.stage2[env] = True
+            st.consecutive[env], st.step[env], st.reach_step[env], st.stage2[env] = _stage_transition(
+                st.consecutive[env], st.step[env], st.reach_step[env], st.stage2[env], both, p.u, p.free_steps)
         stage2 = st.stage2[env]
-        raw = _raw_index(st, task, env)
+        raw = _raw_tracking_index(st.step[env], st.reach_step[env], task.frequency[env], 0)
         last = task.track_length[env] - 1
-        index = max(min(raw, last), 0) if stage2 else 0
+        index = _tracking_index(st.step[env], st.reach_step[env], stage2, task.frequency[env], last + 1, 0)
         lost = False
         for side in range(2):
             row = side * n + env
             if advance:
-                _reward_row(p, out.quantities, row, task, d_ref[side], stage2, index, out.terms)
+                _reward_row(p, out.quantities, row, task, d_ref[side], stage2, index, prev_action, out.terms)
                 lost = lost or _lost(p, out.quantities, row) or (stage2 and _off_track(p, out.quantities, row, task,
                                                                                          index))
             _observe_row(p, out.quantities, row, task, stage2, index, prev_action, out.observations)
@@ -454,23 +458,18 @@ def _advance_metrics(me, env, n, d_ref, q, task, u):
     length, f, o = task.track_length[env], task.frequency[env], SENSOR_START + OBJ_POS
     for k in range(me.eps.shape[0]):
         eps = me.eps[k]
-        me.run[k, env] = me.run[k, env] + 1 if (d_ref[0] <= eps and d_ref[1] <= eps) else 0
-        if me.run[k, env] >= u:
-            me.r1[k, env] = True
-        if not me.r1[k, env]:  # threshold k is still in its stage 1
+        me.run[k, env], me.r1[k, env], me.elapsed[k, env], index = _threshold_clock(
+            me.run[k, env], me.r1[k, env], me.elapsed[k, env], d_ref[0] <= eps and d_ref[1] <= eps, u, f, length)
+        if not me.r1[k, env]:  # threshold k is still in its stage 1: nothing to commit
             continue
-        me.elapsed[k, env] += 1
-        index = max(min((me.elapsed[k, env] + f - 1) // f, length - 1), 0)
         within = True
         for side in range(2):
             row = side * n + env
             target = task.track_pos[row, index]
             d_track = _distance(q[row, o], q[row, o + 1], q[row, o + 2], target[0], target[1], target[2])
             within = within and d_track <= eps
-        if me.pending[k, env] and me.index[k, env] >= 0 and index != me.index[k, env]:
-            me.hits[k, env] += 1
-        me.pending[k, env] = within
-        me.index[k, env] = index
+        me.hits[k, env], me.pending[k, env], me.index[k, env] = _commit_index(
+            True, me.pending[k, env], me.index[k, env], me.hits[k, env], index, within)
     me.length[env] = length
 
 
@@ -489,7 +488,8 @@ def params_from_config(config, table_height: float, workspace_centre: tuple[floa
 def _drop_stale_cache() -> None:
     """numba keys its cache on this file's time stamp, but the kernels compile in the reward terms and the layout of
     other modules: empty the cache when their sources change (a stamp file beside numba's index)."""
-    sources = (Path(__file__), *(Path(m.__file__) for m in (reward, observation_layout, leap_constants)))
+    sources = (Path(__file__), *(Path(m.__file__) for m in (reward, observation_layout, leap_constants, elementwise,
+                                                            stages, metrics)))
     digest = hashlib.sha256(b"".join(path.read_bytes() for path in sources)).hexdigest()
     dispatchers = [v for v in globals().values() if isinstance(v, numba.core.registry.CPUDispatcher)
                    and getattr(v, "_cache", None) is not None and hasattr(v._cache, "_cache_path")]

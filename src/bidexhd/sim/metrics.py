@@ -25,6 +25,10 @@ machine. Consequences for the others:
   metrics still follow the holds, so r2@ε is 0 wherever r1@ε is 0 (the paper's reading of that ablation).
 
 Averaging over episodes (and over sub-tasks) is left to the caller: `finish` returns per-env values.
+
+A threshold's clock and its index bookkeeping are the elementwise functions `threshold_clock` and `commit_index`:
+EpisodeMetrics runs them on (K, N) tensors and the fused CPU kernel compiles the same code for one env and
+threshold (sim/elementwise.py).
 """
 
 from __future__ import annotations
@@ -35,7 +39,28 @@ import numpy as np
 import torch
 from torch import Tensor
 
+# the elementwise functions use only these primitives, which fused_step rebinds to scalar ones
+from bidexhd.sim.elementwise import maximum, minimum, where
+
 DEFAULT_THRESHOLDS = (0.05, 0.075, 0.1)
+
+
+def threshold_clock(run, r1, elapsed, within, u, frequency, length):
+    """One control step of a threshold's own stage machine: (run, r1, elapsed, index) after it. `within`: both
+    objects are within ε of x̂_0 now; the hold, once met (r1), starts that threshold's stage 2 for the rest of the
+    episode, and `index` is its tracking index ⌈elapsed / f⌉ clipped to [0, l − 1]."""
+    run = where(within, run + 1, 0)
+    r1 = where(r1, r1, run >= u)
+    elapsed = where(r1, elapsed + 1, elapsed)
+    return run, r1, elapsed, maximum(minimum((elapsed + frequency - 1) // frequency, length - 1), 0)
+
+
+def commit_index(r1, pending, stored, hits, index, within_track):
+    """(hits, pending, stored) after a step at tracking `index`, with both objects within ε of x̂_index or not
+    (`within_track`): once the index moves on, the previous index's last step has passed and is committed."""
+    moved_on = where(r1, where(stored >= 0, index != stored, False), False)
+    hits = where(pending, where(moved_on, hits + 1, hits), hits)
+    return hits, where(r1, within_track, pending), where(r1, index, stored)
 
 
 class EpisodeMetrics:
@@ -83,23 +108,15 @@ class EpisodeMetrics:
         l, and frequency: f, each an int or (N,)."""
         eps, n = self._eps, self.length.shape[0]
         both_ref = (stage1_dist_left <= eps) & (stage1_dist_right <= eps)
-        self.run = (self.run + 1) * both_ref
-        self.r1 |= self.run >= self.u
-        stage2 = self.r1  # the hold, once met, starts that threshold's stage 2 for the rest of the episode
-        self.elapsed = torch.where(stage2, self.elapsed + 1, self.elapsed)
-
         length = torch.as_tensor(track_length, device=self.device).expand(n)
         f = torch.as_tensor(frequency, device=self.device).expand(n)
-        raw = torch.div(self.elapsed + f - 1, f, rounding_mode="floor")  # integer ceil
-        index = torch.minimum(raw, length - 1).clamp_min(0)  # (K, N)
+        self.run, self.r1, self.elapsed, index = threshold_clock(self.run, self.r1, self.elapsed, both_ref, self.u,
+                                                                 f, length)  # index (K, N)
         target = track_pos[self._rows, torch.cat((index, index), dim=1)]  # (K, 2N, 3)
         distance = torch.linalg.vector_norm(object_pos - target, dim=-1)
         both_track = (distance[:, :n] <= eps) & (distance[:, n:] <= eps)
-
-        moved_on = stage2 & (self.index >= 0) & (index != self.index)
-        self.hits += self.pending & moved_on  # the previous index's last step has passed: commit it
-        self.pending = torch.where(stage2, both_track, self.pending)
-        self.index = torch.where(stage2, index, self.index)
+        self.hits, self.pending, self.index = commit_index(self.r1, self.pending, self.index, self.hits, index,
+                                                           both_track)
         self.length = length.clone()
 
     def finish(self, env_ids: Tensor) -> dict[str, Tensor]:

@@ -1,8 +1,9 @@
 """Per-env reference hand joints for the residual action mode, stacked like the env's rows (left 0..N-1, right
-N..2N-1), and the index rule both the torch path and the fused CPU kernel follow.
+N..2N-1).
 
 Stage 1 plays row min(step + ahead, L1 − 1) of the stage-1 reference (approach, grasp, carry, then its last frame
-held); stage 2 plays row min(step + ahead − reach_step, L2 − 1) of the tracked reference. `ahead` = 0 gives the
+held); stage 2 plays row min(step + ahead − reach_step, L2 − 1) of the tracked reference (`stages.reference_frame`,
+which the fused CPU kernel compiles too). `ahead` = 0 gives the
 current reference (observed), 1 the target of the next control step (what the residual is added to).
 A task whose reference could not be built holds its initial joints (a constant reference: zero residual is the
 hold-still policy there); `missing` names those tasks with the reason.
@@ -19,6 +20,7 @@ from torch import Tensor
 
 from bidexhd.sim.leap_constants import HAND_DOF, WRIST_DOF
 from bidexhd.sim.reference_hands import ReferenceHands
+from bidexhd.sim.stages import reference_frame
 
 
 @dataclass
@@ -62,13 +64,12 @@ def build_reference_tensors(references: Sequence[ReferenceHands], initial_joints
 
 def reference_joints(ref: ReferenceTensors, step: Tensor, reach_step: Tensor, stage2: Tensor, ahead: int) -> Tensor:
     """(2N, 22) reference joints of every row `ahead` control steps after the current one (see the module doc)."""
-    one = torch.ones_like(step)
-    index1 = torch.minimum(step + ahead, ref.stage1_length - one)
-    index2 = torch.minimum((step + ahead - reach_step).clamp_min(0), ref.track_length - one)
     rows = torch.arange(ref.stage1.shape[0], device=step.device)
     both = lambda x: torch.cat((x, x))  # noqa: E731
-    first = ref.stage1[rows, both(index1)]
-    second = ref.track[rows, both(index2)]
+    frame = both(reference_frame(step, reach_step, stage2, ahead, ref.stage1_length, ref.track_length))
+    # each gather is clipped to its own array: only the row of the env's current stage is kept
+    first = ref.stage1[rows, frame.clamp_max(ref.stage1.shape[1] - 1)]
+    second = ref.track[rows, frame.clamp_max(ref.track.shape[1] - 1)]
     return torch.where(both(stage2)[:, None], second, first)
 
 

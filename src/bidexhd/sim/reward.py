@@ -13,6 +13,9 @@ x_0 = the object's initial position in the simulator, x̂_i = current tracking t
 - r_track = exp(−w_t ‖x − x̂_i‖) in stage 2, else 0
 - r_contact = 1(‖x_w − g‖ ≤ contact_distance), paid like r_align: the palm is at the grasp centre (ours, not in
   the paper; weight 0 by default)
+- r_action = −mean_j a_j², every step, added to r_total: the side's clipped action. In residual mode a = 0 is the
+  replay, so this prices every departure from the reference (exploration noise included) and keeps a residual
+  teacher near the replay unless leaving it pays (ours, not in the paper; weight 0 by default)
 
 Stage 2 keeps r_align: the paper writes r_total = r_align + w_4 r_track for both stages, so after the
 switch r_lift and r_bonus still pull the object towards the *first* reference pose x̂_0 while r_track
@@ -25,7 +28,7 @@ are `RewardConfig.scales` (paper: w_1 appro, w_2 lift, w_3 bonus, w_4 track).
 The terms are defined once, in `TERMS` below: a name, a value function of the `RewardInputs` (distances and
 masks) and the config, the mask that pays it and its group. `side_reward` evaluates them on torch tensors (the
 Warp backend and `fused_cpu_step=False`); the fused CPU kernel (`fused_step`) compiles the *same functions* with
-numba, the primitives `maximum`, `exp` and `where` rebound to scalar ones, and loops over them by index, its
+numba, the primitives of sim/elementwise.py rebound to scalar ones, and loops over them by index, its
 parameters generated from RewardConfig's fields (`kernel_params`). Adding a term: a value function, its `TERMS`
 entry and its `RewardScales` field (any parameter it needs is a RewardConfig field), all in this file; the env's
 `info["reward_terms"]` and the training log take the names from `TERM_KEYS`.
@@ -44,6 +47,9 @@ from typing import Literal, NamedTuple, get_args, get_type_hints
 import torch
 from torch import Tensor
 
+# the value functions use only these primitives, which fused_step rebinds to scalar ones (sim/elementwise.py)
+from bidexhd.sim.elementwise import exp, maximum, where
+
 
 @dataclass(kw_only=True)
 class RewardScales:
@@ -59,6 +65,9 @@ class RewardScales:
     """r_contact in r_align (ours, not in the paper): off by default."""
     track: float = 1.0
     """r_track in r_total: w_4 (paper Table 3)."""
+    action: float = 0.0
+    """r_action in r_total (ours, not in the paper): off by default; e.g. 0.5 anchors a residual teacher at the
+    replay."""
 
 
 @dataclass(kw_only=True)
@@ -139,6 +148,8 @@ class RewardInputs(NamedTuple):
     """D_quat(q, q̂_0) (D_quat(q, q̂_i) in stage 2 with `align_to_track`)."""
     d_track: Tensor
     """‖x − x̂_i‖: object to its current tracking target."""
+    action_sq: Tensor
+    """mean_j a_j²: the side's clipped action of this step, squared and averaged over its joints."""
     stage1: Tensor
     """Mask: r_align is paid (stage 1, or stage 2 with align_in_stage2; never in the w/o stage-1 ablation)."""
     lift: Tensor
@@ -147,27 +158,8 @@ class RewardInputs(NamedTuple):
     """Mask: stage1, within ε_succ of x̂_0 and the bonus not ablated."""
     stage2: Tensor
     """Mask: the env is tracking."""
-
-
-# Primitives of the value functions. These are the torch bindings; fused_step compiles the same functions with
-# scalar ones (max, min, math.exp, a conditional), so a value function uses only arithmetic, comparisons and these.
-def maximum(x, y):
-    """Elementwise max(x, y) with y a number."""
-    return x.clamp_min(y)
-
-
-def minimum(x, y):
-    """Elementwise min(x, y) with y a number."""
-    return x.clamp_max(y)
-
-
-def exp(x):
-    return torch.exp(x)
-
-
-def where(condition, x, y):
-    """x where condition holds, else y (numbers)."""
-    return torch.where(condition, x, y)
+    always: Tensor
+    """Mask: every step (the regularising terms)."""
 
 
 def _appro(f: RewardInputs, c: RewardConfig):
@@ -191,6 +183,10 @@ def _track(f: RewardInputs, c: RewardConfig):
     return exp(-c.w_t * f.d_track)
 
 
+def _action(f: RewardInputs, c: RewardConfig):
+    return -f.action_sq
+
+
 class Term(NamedTuple):
     name: str
     """r_<name> in the results and in info["reward_terms"]; its weight is RewardScales.<name>."""
@@ -198,8 +194,8 @@ class Term(NamedTuple):
     """(RewardInputs, config) -> the term's value before its mask."""
     paid: str
     """The RewardInputs mask under which it is paid (zero elsewhere)."""
-    group: Literal["align", "track"]
-    """Summed into r_align (stage-1 alignment) or added to it in r_total (tracking)."""
+    group: Literal["align", "total"]
+    """Summed into r_align (stage-1 alignment), or added to r_align in r_total (tracking and regularising)."""
 
 
 TERMS = (
@@ -207,7 +203,8 @@ TERMS = (
     Term("lift", _lift, "lift", "align"),
     Term("bonus", _bonus, "bonus", "align"),
     Term("contact", _contact, "stage1", "align"),
-    Term("track", _track, "stage2", "track"),
+    Term("track", _track, "stage2", "total"),
+    Term("action", _action, "always", "total"),
 )
 """Every reward term, in the order the scales, the results and the fused kernel's output rows follow."""
 TERM_KEYS = (*(f"r_{t.name}" for t in TERMS), "r_align", "r_total")
@@ -223,13 +220,14 @@ def scale_values(config: RewardConfig) -> tuple[float, ...]:
 
 def side_reward(config: RewardConfig, *, wrist_pos: Tensor, fingertip_pos: Tensor, grasp_centre: Tensor,
                 object_pos: Tensor, object_quat: Tensor, reference_pos: Tensor, reference_quat: Tensor,
-                initial_pos: Tensor, track_target: Tensor, stage2: Tensor,
+                initial_pos: Tensor, track_target: Tensor, stage2: Tensor, action: Tensor,
                 geometric_centre: Tensor | None = None, track_quat: Tensor | None = None) -> dict[str, Tensor]:
     """Reward terms of one side for N envs.
 
     Shapes: wrist_pos, grasp_centre, geometric_centre, object_pos, reference_pos (x̂_0), initial_pos (x_0)
     and track_target (x̂_i) (N, 3); fingertip_pos (N, m, 3); object_quat, reference_quat and track_quat (q̂_i,
-    needed with `align_to_track`) (N, 4) w-x-y-z; stage2 (N,) bool. Every returned tensor has shape (N,).
+    needed with `align_to_track`) (N, 4) w-x-y-z; stage2 (N,) bool; action (N, joints), the side's clipped action.
+    Every returned tensor has shape (N,).
     """
     c = config
     if c.use_grasp_centre:
@@ -260,7 +258,8 @@ def side_reward(config: RewardConfig, *, wrist_pos: Tensor, fingertip_pos: Tenso
     paid = ~stage2 if not c.align_in_stage2 else torch.ones_like(stage2)
     paid = paid & c.use_stage1
     inputs = RewardInputs(d_wrist=d_wrist, d_tips=d_tips, d_ref=d_ref, d_init=d_init, d_quat=d_quat, d_track=d_track,
-                          stage1=paid, lift=gate & paid, bonus=within_succ & paid & c.use_bonus, stage2=stage2)
+                          action_sq=action.square().mean(-1), stage1=paid, lift=gate & paid,
+                          bonus=within_succ & paid & c.use_bonus, stage2=stage2, always=torch.ones_like(stage2))
     out, align, track = {}, torch.zeros_like(d_ref), torch.zeros_like(d_ref)
     for term, scale in zip(TERMS, scale_values(c), strict=True):
         value = term.value(inputs, c) * getattr(inputs, term.paid)

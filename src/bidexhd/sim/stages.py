@@ -8,6 +8,10 @@ itself, then f steps per index (paper §4.3, i = ⌈t_i / f⌉).
 Call order per control step: `update` with this step's condition, then read `stage2`,
 `tracking_index` and `finished` for the reward, the observation and termination.
 
+The transition and the clocks are the elementwise functions below (`stage_transition`, `raw_tracking_index`,
+`tracking_index`, `reference_frame`): StageTracker runs them on (N,) tensors and the fused CPU kernel compiles the
+same code for one env (sim/elementwise.py), so the machine is written once.
+
 Defaults: u = 10 control steps (0.2 s at 50 Hz), long enough that an object passing through the
 ε-ball does not count as a hold. f comes from `tracking_frequency`: TACO at 30 fps and 50 Hz control give
 f = 2 (25 fps, 1.2× slower than real time); GRAB at 50 fps gives f = 1. The paper gives neither value;
@@ -22,6 +26,9 @@ import numpy as np
 import torch
 from torch import Tensor
 
+# the elementwise functions use only these primitives, which fused_step rebinds to scalar ones
+from bidexhd.sim.elementwise import maximum, minimum, where
+
 DEFAULT_U = 10
 DEFAULT_F = 2
 
@@ -34,6 +41,35 @@ def tracking_frequency(control_hz: float, data_fps: float, slowdown: float = 1.0
     """
     ratio = slowdown * control_hz / data_fps
     return max(1, math.ceil(ratio - 1e-9))  # tolerance: 60 / 30 must stay 2 despite rounding error
+
+
+def stage_transition(consecutive, step, reach_step, stage2, within, u, free_steps):
+    """One control step of the stage machine: (consecutive, step, reach_step, stage2) after it. `within`: both
+    objects are within ε_succ of x̂_0 now; `free_steps` < 0 switches after a u-step hold, else after that many
+    steps (the w/o stage-1 ablation)."""
+    step = step + 1
+    consecutive = where(within, consecutive + 1, 0)
+    reached = consecutive >= u if free_steps < 0 else step >= free_steps
+    reach_step = where(stage2, reach_step, where(reached, step, reach_step))
+    return consecutive, step, reach_step, where(stage2, stage2, reached)
+
+
+def raw_tracking_index(step, reach_step, frequency, ahead):
+    """⌈(step + ahead − reach_step) / f⌉, at least 0, before clipping to the tracked segment."""
+    return (maximum(step + ahead - reach_step, 0) + frequency - 1) // frequency
+
+
+def tracking_index(step, reach_step, stage2, frequency, length, ahead):
+    """Demo index i, clipped to [0, l − 1], `ahead` control steps from now; 0 in stage 1."""
+    index = maximum(minimum(raw_tracking_index(step, reach_step, frequency, ahead), length - 1), 0)
+    return where(stage2, index, 0)
+
+
+def reference_frame(step, reach_step, stage2, ahead, stage1_length, track_length):
+    """The residual reference's row `ahead` control steps from now: the stage-1 row (approach, grasp, carry, then
+    the last carry row held) or, in stage 2, the tracked row one per control step since the switch."""
+    tracked = minimum(maximum(step + ahead - reach_step, 0), track_length - 1)
+    return where(stage2, tracked, minimum(step + ahead, stage1_length - 1))
 
 
 class StageTracker:
@@ -60,27 +96,22 @@ class StageTracker:
 
     def update(self, both_within_eps: Tensor) -> None:
         """Advance one control step; `both_within_eps` (N,) bool: both objects within ε_succ of x̂_0 now."""
-        self.step += 1
-        self.consecutive = (self.consecutive + 1) * both_within_eps.to(torch.bool)
-        reached = self.consecutive >= self.u if self.free_steps is None else self.step >= self.free_steps
-        new = reached & ~self.stage2
-        self.reach_step = torch.where(new, self.step, self.reach_step)
-        self.stage2 |= new
-
-    def _raw_index(self, ahead: int = 0) -> Tensor:
-        offset = (self.step + ahead - self.reach_step).clamp_min(0)
-        return torch.div(offset + self.f - 1, self.f, rounding_mode="floor")  # integer ceil
+        free_steps = -1 if self.free_steps is None else self.free_steps
+        state = stage_transition(self.consecutive, self.step, self.reach_step, self.stage2,
+                                 both_within_eps.to(torch.bool), self.u, free_steps)
+        for name, value in zip(("consecutive", "step", "reach_step", "stage2"), state, strict=True):
+            getattr(self, name).copy_(value)  # in place: the fused kernel views these tensors
 
     def tracking_index(self, track_length: int | Tensor, ahead: int = 0) -> Tensor:
         """Demo index i (N,) long, clipped to [0, l − 1], `ahead` control steps from now (1: the index the next
         update gives an env already tracking); 0 for envs still in stage 1."""
-        last = torch.as_tensor(track_length, device=self.device) - 1
-        return torch.minimum(self._raw_index(ahead), last).clamp_min(0) * self.stage2
+        length = torch.as_tensor(track_length, device=self.device)
+        return tracking_index(self.step, self.reach_step, self.stage2, self.f, length, ahead)
 
     def finished(self, track_length: int | Tensor) -> Tensor:
         """(N,) bool: the env is tracking and has reached the last demo index l − 1 (terminate it)."""
         last = torch.as_tensor(track_length, device=self.device) - 1
-        return self.stage2 & (self._raw_index() >= last)
+        return self.stage2 & (raw_tracking_index(self.step, self.reach_step, self.f, 0) >= last)
 
     def numpy_views(self) -> dict[str, np.ndarray]:
         """The state as numpy views sharing the tensors' storage (CPU only), for code that advances it in place (the

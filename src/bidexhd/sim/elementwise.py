@@ -1,0 +1,35 @@
+"""Primitives of the env-step functions that both the torch step and the fused CPU kernel run.
+
+A piece of the step written as a plain function of arithmetic, comparisons, `//` and these primitives is defined
+once: torch runs it on batched tensors with the bindings below, and `fused_step.scalar_version` compiles the same
+code for one row with numba, the primitives rebound to scalar ones. Written so: the reward terms (`reward.TERMS`),
+the stage machine (`stages.stage_transition`, `stages.raw_tracking_index`, `stages.tracking_index`), the
+reference clock (`stages.reference_frame`) and the metrics' per-threshold clocks (`metrics.threshold_clock`,
+`metrics.commit_index`).
+
+Conditionals on tensors are `where`, never `and` / `or` / `if`; an `if` on a configuration number (the same for
+every row) is fine.
+"""
+
+from __future__ import annotations
+
+import torch
+
+
+def maximum(x, y):
+    """Elementwise max(x, y); y a number or a tensor broadcastable to x."""
+    return x.clamp_min(y)
+
+
+def minimum(x, y):
+    """Elementwise min(x, y); y a number or a tensor broadcastable to x."""
+    return x.clamp_max(y)
+
+
+def exp(x):
+    return torch.exp(x)
+
+
+def where(condition, x, y):
+    """x where condition holds, else y (tensors or numbers)."""
+    return torch.where(condition, x, y)

@@ -1,0 +1,58 @@
+"""The env-step functions written once (sim/elementwise.py): torch on a batch and the fused kernel's scalar version
+of the same code give the same values, row by row, over random states that include every branch."""
+
+import numpy as np
+import torch
+
+from bidexhd.sim import fused_step, metrics, stages
+
+
+def random_state(n: int, seed: int = 0) -> dict[str, torch.Tensor]:
+    g = torch.Generator().manual_seed(seed)
+    ints = lambda low, high: torch.randint(low, high, (n,), generator=g)  # noqa: E731
+    flags = lambda: torch.rand(n, generator=g) < 0.5  # noqa: E731
+    return dict(consecutive=ints(0, 12), step=ints(0, 300), reach_step=ints(-1, 150), stage2=flags(),
+                within=flags(), frequency=ints(1, 4), length=ints(1, 80), elapsed=ints(-1, 100), r1=flags(),
+                pending=flags(), stored=ints(-1, 40), hits=ints(0, 40), index=ints(0, 40), within_track=flags())
+
+
+def assert_rows_agree(torch_function, scalar_function, names, constants=(), n=400):
+    s = random_state(n)
+    batched = torch_function(*(s[k] for k in names), *constants)
+    batched = batched if isinstance(batched, tuple) else (batched,)
+    for i in range(n):
+        row = scalar_function(*(s[k][i].item() for k in names), *constants)
+        row = row if isinstance(row, tuple) else (row,)
+        assert [np.asarray(v).item() for v in row] == [v[i].item() for v in batched], (torch_function.__name__, i)
+
+
+def test_the_stage_machine_is_one_definition():
+    names = ("consecutive", "step", "reach_step", "stage2", "within")
+    for u, free_steps in ((10, -1), (3, -1), (10, 150)):
+        assert_rows_agree(stages.stage_transition, fused_step._stage_transition, names, (u, free_steps))
+    for ahead in (0, 1):
+        assert_rows_agree(stages.raw_tracking_index, fused_step._raw_tracking_index,
+                          ("step", "reach_step", "frequency"), (ahead,))
+        assert_rows_agree(stages.tracking_index, fused_step._tracking_index,
+                          ("step", "reach_step", "stage2", "frequency", "length"), (ahead,))
+        assert_rows_agree(lambda *a: stages.reference_frame(*a[:3], ahead, *a[3:]),
+                          lambda *a: fused_step._reference_frame(*a[:3], ahead, *a[3:]),
+                          ("step", "reach_step", "stage2", "length", "frequency"))
+
+
+def test_the_metric_clocks_are_one_definition():
+    for u in (1, 10):
+        assert_rows_agree(lambda *a: metrics.threshold_clock(*a[:4], u, *a[4:]),
+                          lambda *a: fused_step._threshold_clock(*a[:4], u, *a[4:]),
+                          ("consecutive", "r1", "elapsed", "within", "frequency", "length"))
+    assert_rows_agree(metrics.commit_index, fused_step._commit_index,
+                      ("r1", "pending", "stored", "hits", "index", "within_track"))
+
+
+def test_the_stage_switch_records_its_step_once():
+    """A hand-worked case: the u-th consecutive step within ε switches at that step, and a later step keeps it."""
+    state = (torch.tensor([2]), torch.tensor([7]), torch.tensor([-1]), torch.tensor([False]))
+    state = stages.stage_transition(*state, torch.tensor([True]), 3, -1)
+    assert [v.item() for v in state] == [3, 8, 8, True]
+    state = stages.stage_transition(*state, torch.tensor([False]), 3, -1)
+    assert [v.item() for v in state] == [0, 9, 8, True]
