@@ -2,9 +2,11 @@
 of the same code give the same values, row by row, over random states that include every branch."""
 
 import numpy as np
+import pytest
 import torch
 
 from bidexhd.sim import fused_step, metrics, stages
+from bidexhd.sim.reward import RewardConfig, RewardInputs, kernel_params, reward_inputs
 
 
 def random_state(n: int, seed: int = 0) -> dict[str, torch.Tensor]:
@@ -35,15 +37,15 @@ def test_the_stage_machine_is_one_definition():
                           ("step", "reach_step", "frequency"), (ahead,))
         assert_rows_agree(stages.tracking_index, fused_step._tracking_index,
                           ("step", "reach_step", "stage2", "frequency", "length"), (ahead,))
-        assert_rows_agree(lambda *a: stages.reference_frame(*a[:3], ahead, *a[3:]),
-                          lambda *a: fused_step._reference_frame(*a[:3], ahead, *a[3:]),
+        assert_rows_agree(lambda *a, ahead=ahead: stages.reference_frame(*a[:3], ahead, *a[3:]),
+                          lambda *a, ahead=ahead: fused_step._reference_frame(*a[:3], ahead, *a[3:]),
                           ("step", "reach_step", "stage2", "length", "frequency"))
 
 
 def test_the_metric_clocks_are_one_definition():
     for u in (1, 10):
-        assert_rows_agree(lambda *a: metrics.threshold_clock(*a[:4], u, *a[4:]),
-                          lambda *a: fused_step._threshold_clock(*a[:4], u, *a[4:]),
+        assert_rows_agree(lambda *a, u=u: metrics.threshold_clock(*a[:4], u, *a[4:]),
+                          lambda *a, u=u: fused_step._threshold_clock(*a[:4], u, *a[4:]),
                           ("consecutive", "r1", "elapsed", "within", "frequency", "length"))
     assert_rows_agree(metrics.commit_index, fused_step._commit_index,
                       ("r1", "pending", "stored", "hits", "index", "within_track"))
@@ -56,3 +58,20 @@ def test_the_stage_switch_records_its_step_once():
     assert [v.item() for v in state] == [3, 8, 8, True]
     state = stages.stage_transition(*state, torch.tensor([False]), 3, -1)
     assert [v.item() for v in state] == [0, 9, 8, True]
+
+
+@pytest.mark.parametrize("changes", [{}, {"gate": "or"}, {"quat_distance": "cosine"}, {"align_to_track": True},
+                                     {"use_bonus": False}, {"align_in_stage2": False}, {"use_stage1": False}])
+def test_the_reward_gates_and_masks_are_one_definition(changes):
+    params, n = kernel_params(RewardConfig(**changes)), 300
+    g = torch.Generator().manual_seed(1)
+    uniform = lambda high: high * torch.rand(n, generator=g, dtype=torch.float64)  # noqa: E731
+    inputs = dict(d_wrist=uniform(0.25), d_tips=uniform(0.9), d_ref=uniform(0.2), d_init=uniform(0.3),
+                  angle=uniform(3.1), d_track=uniform(0.2), stage2=torch.rand(n, generator=g) < 0.5,
+                  action_sq=uniform(1.0))
+    batched = reward_inputs(params, **inputs)
+    for i in range(n):
+        row = fused_step._reward_inputs(params, *(v[i].item() for v in inputs.values()))
+        for name, value, column in zip(RewardInputs._fields, row, batched, strict=True):
+            expected = column[i].item() if isinstance(column, torch.Tensor) else column
+            assert value == pytest.approx(expected, rel=1e-12), (name, i)

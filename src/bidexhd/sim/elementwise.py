@@ -30,6 +30,10 @@ def exp(x):
     return torch.exp(x)
 
 
+def cos(x):
+    return torch.cos(x)
+
+
 def where(condition, x, y):
     """x where condition holds, else y (tensors or numbers)."""
     return torch.where(condition, x, y)

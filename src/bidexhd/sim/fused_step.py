@@ -7,10 +7,11 @@ numba-compiled pass over the envs, writing into numpy arrays that torch views wi
 
 Not repeated here, but compiled from the torch path's own functions (`_scalar_version`: the same code, the
 primitives of sim/elementwise.py rebound to scalar ones): the reward terms and their weights (`reward.TERMS`, looped
-over by index, their parameters `reward.kernel_params`, generated from RewardConfig's fields), the stage machine and
+over by index, their parameters `reward.kernel_params`, generated from RewardConfig's fields), the gates and masks
+they are paid under (`reward.reward_inputs`), the stage machine and
 its clocks (`stages.stage_transition`, `raw_tracking_index`, `tracking_index`, `reference_frame`) and the metrics'
 per-threshold clocks (`metrics.threshold_clock`, `commit_index`). What is still written here again as scalar
-loops: the distances the terms read (`reward.RewardInputs`), the state read and the observations; the torch code
+loops: the distances the terms read, the state read and the observations; the torch code
 (`reward.side_reward`, `observations.side_observation`) stays their definition (it runs on the Warp backend and with
 `EnvConfig.fused_cpu_step=False`), and tests/test_fused_step.py asserts that both give the same observations,
 rewards, stages, terminations and metrics, step by step, on real tasks and on every ablation switch.
@@ -41,7 +42,7 @@ from bidexhd.sim.observation_layout import (
     TARGET_SIZE,
     size,
 )
-from bidexhd.sim.reward import CHOICES, TERM_KEYS, TERMS, KernelParams, RewardInputs
+from bidexhd.sim.reward import TERM_KEYS, TERMS, KernelParams
 
 # Every offset below comes from observation_layout and every reward term from reward.TERMS. numba compiles them in
 # as constants and its cache keys on this file only: `_drop_stale_cache` (end of the file) empties it when one of
@@ -64,8 +65,6 @@ T_REFERENCE, T_STAGE2 = TARGET_OFFSETS["reference_minus_object"], TARGET_OFFSETS
 NUM_TERMS = len(TERMS)
 ALIGN_ROW, TOTAL_ROW = TERM_KEYS.index("r_align"), TERM_KEYS.index("r_total")
 IN_ALIGN = tuple(t.group == "align" for t in TERMS)
-GATE_AND = CHOICES["gate"].index("and")
-QUAT_COSINE = CHOICES["quat_distance"].index("cosine")
 
 
 class StepParams(NamedTuple):
@@ -178,7 +177,12 @@ def _where(condition, x, y):
     return x if condition else y
 
 
-SCALAR_PRIMITIVES = {"maximum": _maximum, "minimum": _minimum, "exp": _exp, "where": _where}
+@numba.njit(cache=True, inline="always")
+def _cos(x):
+    return math.cos(x)
+
+
+SCALAR_PRIMITIVES = {"maximum": _maximum, "minimum": _minimum, "exp": _exp, "cos": _cos, "where": _where}
 """The scalar bindings of sim/elementwise.py's primitives (its torch ones work on batches)."""
 assert set(SCALAR_PRIMITIVES) == {name for name in dir(elementwise) if not name.startswith("_")} - {
     "annotations", "torch"}, "every primitive of sim/elementwise.py needs a scalar binding here"
@@ -196,6 +200,7 @@ _raw_tracking_index = _scalar_version(stages.raw_tracking_index)
 _tracking_index = _scalar_version(stages.tracking_index, raw_tracking_index=_raw_tracking_index)
 _reference_frame = _scalar_version(stages.reference_frame)
 _threshold_clock = _scalar_version(metrics.threshold_clock)
+_reward_inputs = _scalar_version(reward.reward_inputs)
 _commit_index = _scalar_version(metrics.commit_index)
 
 
@@ -288,26 +293,18 @@ def _reward_row(p, q, row, task, d_ref, stage2, index, action, terms):
     for t in range(NUM_TIPS):
         b = s + TIPS + 3 * t
         d_tips += _distance(q[row, b], q[row, b + 1], q[row, b + 2], cx, cy, cz)
-    near_wrist, near_tips = d_wrist <= r.lambda_w, d_tips <= r.lambda_ft
-    gate = (near_wrist and near_tips) if r.gate == GATE_AND else (near_wrist or near_tips)
     ox, oy, oz = q[row, s + OBJ_POS], q[row, s + OBJ_POS + 1], q[row, s + OBJ_POS + 2]
     ref = task.reference_pos[row]
     init = task.initial_pos[row]
     d_init = _distance(init[0], init[1], init[2], ref[0], ref[1], ref[2])
     target = task.track_pos[row, index]
     d_track = _distance(ox, oy, oz, target[0], target[1], target[2])
-    to_track = r.align_to_track and stage2
-    if to_track:
-        d_ref = d_track
-    aim = task.track_quat[row, index] if to_track else task.reference_quat[row]
+    aim = task.track_quat[row, index] if r.align_to_track and stage2 else task.reference_quat[row]
     angle = _quat_angle(q[row, s + OBJ_QUAT : s + OBJ_QUAT + QUAT_SIZE], aim)
-    d_quat = 1.0 - math.cos(angle) if r.quat_distance == QUAT_COSINE else angle
     action_sq = 0.0
     for j in range(action.shape[1]):
         action_sq += action[row, j] * action[row, j]
-    paid = (r.align_in_stage2 or not stage2) and r.use_stage1
-    inputs = RewardInputs(d_wrist, d_tips, d_ref, d_init, d_quat, d_track, action_sq / action.shape[1], paid,
-                          gate and paid, d_ref <= r.eps_succ and paid and r.use_bonus, stage2, True)
+    inputs = _reward_inputs(r, d_wrist, d_tips, d_ref, d_init, angle, d_track, stage2, action_sq / action.shape[1])
     values = _term_values(inputs, r)
     side, env = divmod(row, terms.shape[2])
     align, track = 0.0, 0.0

@@ -48,7 +48,7 @@ import torch
 from torch import Tensor
 
 # the value functions use only these primitives, which fused_step rebinds to scalar ones (sim/elementwise.py)
-from bidexhd.sim.elementwise import exp, maximum, where
+from bidexhd.sim.elementwise import cos, exp, maximum, where
 
 
 @dataclass(kw_only=True)
@@ -160,6 +160,27 @@ class RewardInputs(NamedTuple):
     """Mask: the env is tracking."""
     always: Tensor
     """Mask: every step (the regularising terms)."""
+    gate: Tensor
+    """Mask: the grasp gate holds, whether or not r_lift is paid (a diagnostic)."""
+    within_succ: Tensor
+    """Mask: the object is within ε_succ of x̂_0 (of x̂_i with `align_to_track` in stage 2), paid or not."""
+
+
+def reward_inputs(c, d_wrist, d_tips, d_ref, d_init, angle, d_track, stage2, action_sq) -> RewardInputs:
+    """A side's RewardInputs from its distances: (N,) tensors in `side_reward`, one row's numbers in the fused
+    kernel, which compiles this same code (sim/elementwise.py); `c` is `kernel_params(config)`. `d_ref` and `angle`
+    are the object's distance from x̂_0 and rotation (rad) from q̂_0, or in stage 2 with `align_to_track` its rotation
+    from q̂_i (the caller measures the one that applies; the distance is switched here)."""
+    if c.align_to_track:
+        d_ref = where(stage2, d_track, d_ref)
+    near_wrist, near_tips = d_wrist <= c.lambda_w, d_tips <= c.lambda_ft
+    gate = where(near_wrist, near_tips, False) if c.gate == GATE_AND else where(near_wrist, True, near_tips)
+    d_quat = 1 - cos(angle) if c.quat_distance == QUAT_COSINE else angle
+    paid = where(stage2, c.align_in_stage2 and c.use_stage1, c.use_stage1)
+    within_succ = d_ref <= c.eps_succ
+    bonus = where(within_succ, paid, False) if c.use_bonus else where(within_succ, False, False)
+    return RewardInputs(d_wrist, d_tips, d_ref, d_init, d_quat, d_track, action_sq, paid, where(gate, paid, False),
+                        bonus, stage2, where(stage2, True, True), gate, within_succ)
 
 
 def _appro(f: RewardInputs, c: RewardConfig):
@@ -191,7 +212,7 @@ class Term(NamedTuple):
     name: str
     """r_<name> in the results and in info["reward_terms"]; its weight is RewardScales.<name>."""
     value: Callable
-    """(RewardInputs, config) -> the term's value before its mask."""
+    """(RewardInputs, kernel_params(config)) -> the term's value before its mask."""
     paid: str
     """The RewardInputs mask under which it is paid (zero elsewhere)."""
     group: Literal["align", "total"]
@@ -237,32 +258,23 @@ def side_reward(config: RewardConfig, *, wrist_pos: Tensor, fingertip_pos: Tenso
     else:
         centre = geometric_centre
 
-    d_wrist = torch.linalg.vector_norm(wrist_pos - centre, dim=-1)
-    d_tips = torch.linalg.vector_norm(fingertip_pos - centre.unsqueeze(-2), dim=-1).sum(-1)
-    near_wrist, near_tips = d_wrist <= c.lambda_w, d_tips <= c.lambda_ft
-    gate = near_wrist & near_tips if c.gate == "and" else near_wrist | near_tips
-
     stage2 = stage2.to(torch.bool)
-    d_track = torch.linalg.vector_norm(object_pos - track_target, dim=-1)
-    d_ref = torch.linalg.vector_norm(object_pos - reference_pos, dim=-1)
-    d_init = torch.linalg.vector_norm(initial_pos - reference_pos, dim=-1)
     if c.align_to_track:
         if track_quat is None:
             raise ValueError("align_to_track=True needs track_quat")
-        d_ref = torch.where(stage2, d_track, d_ref)
         reference_quat = torch.where(stage2[:, None], track_quat, reference_quat)
-    angle = quat_angle(object_quat, reference_quat)
-    d_quat = angle if c.quat_distance == "angle" else 1 - torch.cos(angle)
-    within_succ = d_ref <= c.eps_succ
-
-    paid = ~stage2 if not c.align_in_stage2 else torch.ones_like(stage2)
-    paid = paid & c.use_stage1
-    inputs = RewardInputs(d_wrist=d_wrist, d_tips=d_tips, d_ref=d_ref, d_init=d_init, d_quat=d_quat, d_track=d_track,
-                          action_sq=action.square().mean(-1), stage1=paid, lift=gate & paid,
-                          bonus=within_succ & paid & c.use_bonus, stage2=stage2, always=torch.ones_like(stage2))
-    out, align, track = {}, torch.zeros_like(d_ref), torch.zeros_like(d_ref)
-    for term, scale in zip(TERMS, scale_values(c), strict=True):
-        value = term.value(inputs, c) * getattr(inputs, term.paid)
+    params = kernel_params(c)
+    f = reward_inputs(
+        params, d_wrist=torch.linalg.vector_norm(wrist_pos - centre, dim=-1),
+        d_tips=torch.linalg.vector_norm(fingertip_pos - centre.unsqueeze(-2), dim=-1).sum(-1),
+        d_ref=torch.linalg.vector_norm(object_pos - reference_pos, dim=-1),
+        d_init=torch.linalg.vector_norm(initial_pos - reference_pos, dim=-1),
+        angle=quat_angle(object_quat, reference_quat),
+        d_track=torch.linalg.vector_norm(object_pos - track_target, dim=-1),
+        stage2=stage2, action_sq=action.square().mean(-1))
+    out, align, track = {}, torch.zeros_like(f.d_ref), torch.zeros_like(f.d_ref)
+    for term, scale in zip(TERMS, params.scales, strict=True):
+        value = term.value(f, params) * getattr(f, term.paid)
         out[f"r_{term.name}"] = value
         if scale == 0:
             continue
@@ -270,15 +282,13 @@ def side_reward(config: RewardConfig, *, wrist_pos: Tensor, fingertip_pos: Tenso
             align = align + scale * value
         else:
             track = track + scale * value
-    return {
-        **out, "r_align": align, "r_total": align + track,
-        "d_wrist": d_wrist, "d_tips": d_tips, "d_ref": d_ref, "d_init": d_init, "d_quat": d_quat,
-        "d_track": d_track, "gate": gate, "within_succ": within_succ,
-    }
+    diagnostics = ("d_wrist", "d_tips", "d_ref", "d_init", "d_quat", "d_track", "gate", "within_succ")
+    return {**out, "r_align": align, "r_total": align + track, **{name: getattr(f, name) for name in diagnostics}}
 
 
 CHOICES = {name: get_args(hint) for name, hint in get_type_hints(RewardConfig).items() if get_args(hint)}
 """RewardConfig's Literal fields and their values; the fused kernel sees a choice as its index here."""
+GATE_AND, QUAT_COSINE = CHOICES["gate"].index("and"), CHOICES["quat_distance"].index("cosine")
 KernelParams = collections.namedtuple("KernelParams", [f.name for f in fields(RewardConfig)], module=__name__)
 """RewardConfig as numba reads it (generated from its fields: a new field reaches the kernel by itself)."""
 
