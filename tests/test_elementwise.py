@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 import torch
 
-from bidexhd.sim import fused_step, metrics, stages
+from bidexhd.sim import fused_step, metrics, stages, terminations
 from bidexhd.sim.reward import RewardConfig, RewardInputs, kernel_params, reward_inputs
 
 
@@ -75,3 +75,18 @@ def test_the_reward_gates_and_masks_are_one_definition(changes):
         for name, value, column in zip(RewardInputs._fields, row, batched, strict=True):
             expected = column[i].item() if isinstance(column, torch.Tensor) else column
             assert value == pytest.approx(expected, rel=1e-12), (name, i)
+
+
+def test_the_early_terminations_are_one_definition():
+    n, g = 400, torch.Generator().manual_seed(2)
+    x, y, z = (torch.rand(n, generator=g, dtype=torch.float64) * 2 - 1 for _ in range(3))
+    constants = (0.1, 0.05, 0.85, 0.0, 0.3)  # table height, fall depth, reach, workspace centre
+    lost = terminations.object_lost(x, y, z, *constants)
+    assert 0 < int(lost.sum()) < n  # both outcomes occur
+    for i in range(n):
+        assert fused_step._object_lost(x[i].item(), y[i].item(), z[i].item(), *constants) == lost[i].item(), i
+    distance, stage2 = torch.rand(n, generator=g, dtype=torch.float64) * 0.2, torch.rand(n, generator=g) < 0.5
+    far = terminations.off_track(distance, 0.1, stage2)
+    assert torch.equal(far, stage2 & (distance > 0.1))
+    for i in range(n):
+        assert fused_step._terminations_off_track(distance[i].item(), 0.1, stage2[i].item()) == far[i].item(), i

@@ -34,6 +34,10 @@ def cos(x):
     return torch.cos(x)
 
 
+def sqrt(x):
+    return torch.sqrt(x)
+
+
 def where(condition, x, y):
     """x where condition holds, else y (tensors or numbers)."""
     return torch.where(condition, x, y)

@@ -50,6 +50,7 @@ from bidexhd.sim.scene import build_scenes
 from bidexhd.sim.stages import StageTracker, tracking_frequency
 from bidexhd.sim.switch_starts import SwitchStatePool
 from bidexhd.sim.task_tensors import SIDES, build_task_tensors, object_identifiers
+from bidexhd.sim.terminations import object_lost, off_track
 from bidexhd.sim.torch_rotations import quat_rotate
 from bidexhd.tasks.taskset import Task, TaskSet
 from bidexhd.utils.config_checks import require_count
@@ -554,16 +555,15 @@ class BimanualEnv:
             return torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
         index = _both_sides(self.stages.tracking_index(self.task_data.track_length))
         target = self.task_data.track_pos[self._rows, index]
-        far = torch.linalg.vector_norm(self._quantities["obj_pos"] - target, dim=1) > limit
-        return self.stages.stage2 & (far[: self.num_envs] | far[self.num_envs :])
+        far = off_track(torch.linalg.vector_norm(self._quantities["obj_pos"] - target, dim=1), limit,
+                        self._stage2_rows())
+        return far[: self.num_envs] | far[self.num_envs :]
 
     def _fell(self) -> Tensor:
-        """An object fell below the table top, or flew out of reach (the public code's 0.85 m rule, measured
-        from the workspace centre): without the second test a flung object makes r_appro unbounded."""
-        pos = self._quantities["obj_pos"]
-        fallen = pos[:, 2] < self.scene.table_height - self.config.fall_depth
-        away = torch.linalg.vector_norm(pos[:, :2] - self._workspace_centre, dim=1) > self.config.max_object_distance
-        lost = fallen | away | (pos[:, 2] > self.scene.table_height + self.config.max_object_distance)
+        """(N,) bool: an object of the env is lost (terminations.object_lost)."""
+        pos, c = self._quantities["obj_pos"], self.config
+        lost = object_lost(pos[:, 0], pos[:, 1], pos[:, 2], self.scene.table_height, c.fall_depth,
+                           c.max_object_distance, *self.workspace_centre)
         return lost[: self.num_envs] | lost[self.num_envs :]
 
     def _observations(self) -> dict[str, Tensor]:

@@ -6,15 +6,18 @@ batch size, against ~2.6 ms of physics for 16 worlds (BENCHMARKS.md). This modul
 numba-compiled pass over the envs, writing into numpy arrays that torch views without copying.
 
 Not repeated here, but compiled from the torch path's own functions (`_scalar_version`: the same code, the
-primitives of sim/elementwise.py rebound to scalar ones): the reward terms and their weights (`reward.TERMS`, looped
-over by index, their parameters `reward.kernel_params`, generated from RewardConfig's fields), the gates and masks
-they are paid under (`reward.reward_inputs`), the stage machine and
-its clocks (`stages.stage_transition`, `raw_tracking_index`, `tracking_index`, `reference_frame`) and the metrics'
-per-threshold clocks (`metrics.threshold_clock`, `commit_index`). What is still written here again as scalar
-loops: the distances the terms read, the state read and the observations; the torch code
-(`reward.side_reward`, `observations.side_observation`) stays their definition (it runs on the Warp backend and with
-`EnvConfig.fused_cpu_step=False`), and tests/test_fused_step.py asserts that both give the same observations,
-rewards, stages, terminations and metrics, step by step, on real tasks and on every ablation switch.
+primitives of sim/elementwise.py rebound to scalar ones):
+- the reward terms and their weights (`reward.TERMS`, looped over by index; their parameters `reward.kernel_params`,
+  generated from RewardConfig's fields) and the gates and masks they are paid under (`reward.reward_inputs`);
+- the stage machine and its clocks (`stages.stage_transition`, `raw_tracking_index`, `tracking_index`,
+  `reference_frame`);
+- the metrics' per-threshold clocks (`metrics.threshold_clock`, `commit_index`);
+- the early terminations (sim/terminations.py).
+Still written here again as scalar loops: the state read, the distances and the observations. The torch code
+(`BimanualEnv._read`, `reward.side_reward`, `observations.side_observation`) stays their definition (it runs on the
+Warp backend and with `EnvConfig.fused_cpu_step=False`), and tests/test_fused_step.py asserts that both give the
+same observations, rewards, stages, terminations and metrics, step by step, on real tasks and on every ablation
+switch.
 
 Rows follow the env's stacking: row i is env i's left hand, row N + i its right hand.
 """
@@ -30,7 +33,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from bidexhd.sim import elementwise, leap_constants, metrics, observation_layout, reward, stages
+from bidexhd.sim import elementwise, leap_constants, metrics, observation_layout, reward, stages, terminations
 from bidexhd.sim.observation_layout import (
     FIXED_BLOCKS,
     JOINTS,
@@ -182,7 +185,13 @@ def _cos(x):
     return math.cos(x)
 
 
-SCALAR_PRIMITIVES = {"maximum": _maximum, "minimum": _minimum, "exp": _exp, "cos": _cos, "where": _where}
+@numba.njit(cache=True, inline="always")
+def _sqrt(x):
+    return math.sqrt(x)
+
+
+SCALAR_PRIMITIVES = {"maximum": _maximum, "minimum": _minimum, "exp": _exp, "cos": _cos, "sqrt": _sqrt,
+                     "where": _where}
 """The scalar bindings of sim/elementwise.py's primitives (its torch ones work on batches)."""
 assert set(SCALAR_PRIMITIVES) == {name for name in dir(elementwise) if not name.startswith("_")} - {
     "annotations", "torch"}, "every primitive of sim/elementwise.py needs a scalar binding here"
@@ -201,6 +210,8 @@ _tracking_index = _scalar_version(stages.tracking_index, raw_tracking_index=_raw
 _reference_frame = _scalar_version(stages.reference_frame)
 _threshold_clock = _scalar_version(metrics.threshold_clock)
 _reward_inputs = _scalar_version(reward.reward_inputs)
+_object_lost = _scalar_version(terminations.object_lost)
+_terminations_off_track = _scalar_version(terminations.off_track)
 _commit_index = _scalar_version(metrics.commit_index)
 
 
@@ -324,17 +335,17 @@ def _reward_row(p, q, row, task, d_ref, stage2, index, action, terms):
 def _lost(p, q, row) -> bool:
     """The object fell below the table or left the reach of the hands (BimanualEnv._fell)."""
     x, y, z = q[row, SENSOR_START + OBJ_POS], q[row, SENSOR_START + OBJ_POS + 1], q[row, SENSOR_START + OBJ_POS + 2]
-    away = math.sqrt((x - p.workspace_x) ** 2 + (y - p.workspace_y) ** 2) > p.max_object_distance
-    return z < p.table_height - p.fall_depth or away or z > p.table_height + p.max_object_distance
+    return _object_lost(x, y, z, p.table_height, p.fall_depth, p.max_object_distance, p.workspace_x, p.workspace_y)
 
 
 @numba.njit(cache=True)
-def _off_track(p, q, row, task, index) -> bool:
+def _off_track(p, q, row, task, index, stage2) -> bool:
     """The object is farther than `track_termination` from its tracking target (BimanualEnv._off_track)."""
     if p.track_termination <= 0.0:
         return False
     o, target = SENSOR_START + OBJ_POS, task.track_pos[row, index]
-    return _distance(q[row, o], q[row, o + 1], q[row, o + 2], target[0], target[1], target[2]) > p.track_termination
+    distance = _distance(q[row, o], q[row, o + 1], q[row, o + 2], target[0], target[1], target[2])
+    return _terminations_off_track(distance, p.track_termination, stage2)
 
 
 @numba.njit(cache=True)
@@ -431,8 +442,8 @@ def post_step(advance, state, sensors, p, lay, task, st, me, prev_action, out, b
             row = side * n + env
             if advance:
                 _reward_row(p, out.quantities, row, task, d_ref[side], stage2, index, prev_action, out.terms)
-                lost = lost or _lost(p, out.quantities, row) or (stage2 and _off_track(p, out.quantities, row, task,
-                                                                                         index))
+                lost = lost or _lost(p, out.quantities, row) or _off_track(p, out.quantities, row, task, index,
+                                                                           stage2)
             _observe_row(p, out.quantities, row, task, stage2, index, prev_action, out.observations)
         if p.residual:
             _write_reference(reference, st, env, n, lay, out.observations)
@@ -485,8 +496,8 @@ def params_from_config(config, table_height: float, workspace_centre: tuple[floa
 def _drop_stale_cache() -> None:
     """numba keys its cache on this file's time stamp, but the kernels compile in the reward terms and the layout of
     other modules: empty the cache when their sources change (a stamp file beside numba's index)."""
-    sources = (Path(__file__), *(Path(m.__file__) for m in (reward, observation_layout, leap_constants, elementwise,
-                                                            stages, metrics)))
+    modules = (reward, observation_layout, leap_constants, elementwise, stages, metrics, terminations)
+    sources = (Path(__file__), *(Path(m.__file__) for m in modules))
     digest = hashlib.sha256(b"".join(path.read_bytes() for path in sources)).hexdigest()
     dispatchers = [v for v in globals().values() if isinstance(v, numba.core.registry.CPUDispatcher)
                    and getattr(v, "_cache", None) is not None and hasattr(v._cache, "_cache_path")]
