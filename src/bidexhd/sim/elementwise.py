@@ -1,11 +1,11 @@
 """Primitives of the env-step functions that both the torch step and the fused CPU kernel run.
 
 A piece of the step written as a plain function of arithmetic, comparisons, `//` and these primitives is defined
-once: torch runs it on batched tensors with the bindings below, and `fused_step.scalar_version` compiles the same
-code for one row with numba, the primitives rebound to scalar ones. Written so: the reward terms (`reward.TERMS`),
-the stage machine (`stages.stage_transition`, `stages.raw_tracking_index`, `stages.tracking_index`), the
-reference clock (`stages.reference_frame`) and the metrics' per-threshold clocks (`metrics.threshold_clock`,
-`metrics.commit_index`).
+once: torch runs it on batched tensors with the bindings below, and `fused_step._scalar_version` compiles the same
+code for one row with numba, the primitives rebound to scalar ones. Written so: the reward terms (`reward.TERMS`)
+and their gates and masks (`reward.reward_inputs`), the stage machine and its clocks (`stages.stage_transition`,
+`raw_tracking_index`, `tracking_index`, `reference_frame`), the metrics' per-threshold clocks
+(`metrics.threshold_clock`, `commit_index`) and the early terminations (sim/terminations.py).
 
 Conditionals on tensors are `where`, never `and` / `or` / `if`; an `if` on a configuration number (the same for
 every row) is fine.

@@ -209,10 +209,10 @@ _raw_tracking_index = _scalar_version(stages.raw_tracking_index)
 _tracking_index = _scalar_version(stages.tracking_index, raw_tracking_index=_raw_tracking_index)
 _reference_frame = _scalar_version(stages.reference_frame)
 _threshold_clock = _scalar_version(metrics.threshold_clock)
+_commit_index = _scalar_version(metrics.commit_index)
 _reward_inputs = _scalar_version(reward.reward_inputs)
 _object_lost = _scalar_version(terminations.object_lost)
 _terminations_off_track = _scalar_version(terminations.off_track)
-_commit_index = _scalar_version(metrics.commit_index)
 
 
 def _compile_term_values():
@@ -436,7 +436,8 @@ def post_step(advance, state, sensors, p, lay, task, st, me, prev_action, out, b
         stage2 = st.stage2[env]
         raw = _raw_tracking_index(st.step[env], st.reach_step[env], task.frequency[env], 0)
         last = task.track_length[env] - 1
-        index = _tracking_index(st.step[env], st.reach_step[env], stage2, task.frequency[env], last + 1, 0)
+        index = _tracking_index(st.step[env], st.reach_step[env], stage2, task.frequency[env], task.track_length[env],
+                                0)
         lost = False
         for side in range(2):
             row = side * n + env

@@ -183,28 +183,28 @@ def reward_inputs(c, d_wrist, d_tips, d_ref, d_init, angle, d_track, stage2, act
                         bonus, stage2, where(stage2, True, True), gate, within_succ)
 
 
-def _appro(f: RewardInputs, c: RewardConfig):
+def _appro(f: RewardInputs, c: KernelParams):
     return -f.d_wrist - c.w_r * f.d_tips
 
 
-def _lift(f: RewardInputs, c: RewardConfig):
+def _lift(f: RewardInputs, c: KernelParams):
     r_pos = maximum(1 - f.d_ref / maximum(f.d_init, c.min_lift_distance), 0.0)
     return r_pos - c.w_q * f.d_quat
 
 
-def _bonus(f: RewardInputs, c: RewardConfig):
+def _bonus(f: RewardInputs, c: KernelParams):
     return 1 / (1 + f.d_ref)
 
 
-def _contact(f: RewardInputs, c: RewardConfig):
+def _contact(f: RewardInputs, c: KernelParams):
     return where(f.d_wrist <= c.contact_distance, 1.0, 0.0)
 
 
-def _track(f: RewardInputs, c: RewardConfig):
+def _track(f: RewardInputs, c: KernelParams):
     return exp(-c.w_t * f.d_track)
 
 
-def _action(f: RewardInputs, c: RewardConfig):
+def _action(f: RewardInputs, c: KernelParams):
     return -f.action_sq
 
 
