@@ -35,9 +35,9 @@ def _builder(config: rh.ReferenceConfig):
     scene, task = scene_and_task()
     retargeter = rh.Retargeter(scene, config.retarget)
     joints = retargeter.retarget(task).joints
-    solver = rh._WristSolver(scene, retargeter)
     f = rh.tracking_frequency(1.0 / scene.config.control_dt, task.fps)
-    return solver, lambda adjusts: rh._assemble(scene, task, joints, solver, f, config, adjusts)
+    solver = rh.wrist_solver(scene, task, joints, retargeter, f, config)
+    return solver, lambda adjusts: rh._assemble(solver.scene, task, joints, solver, f, config, adjusts)
 
 
 def test_the_identity_adjust_is_the_human_grasp_and_an_offset_moves_every_tracked_palm():
@@ -87,7 +87,8 @@ def test_replay_costs_follow_the_stage_clock_and_charge_a_late_switch():
 def test_the_search_never_chooses_worse_than_the_human_grasp_and_is_reproducible():
     scene, task = scene_and_task()
     config = rh.ReferenceConfig(grasp_search=SMALL)
-    _, build = _builder(config)
+    solver, build = _builder(config)
+    scene = solver.scene  # the search replays on the reference's charted physics
     paths = rh.episode_paths(scene, task, config)
     adjusts, summary = search_grasps(scene, lambda a: rh._rows(build(a)), paths, SMALL)
     for side in leap.SIDES:
@@ -97,7 +98,7 @@ def test_the_search_never_chooses_worse_than_the_human_grasp_and_is_reproducible
     assert summary_again == summary
     for side in leap.SIDES:
         np.testing.assert_array_equal(again[side].offset, adjusts[side].offset)
-    chosen = rh.build_reference(scene, task, config)
+    chosen = rh.build_reference(scene_and_task()[0], task, config)
     assert chosen.valid and chosen.grasp == summary
 
 

@@ -17,6 +17,8 @@ from bidexhd.sim import reference_hands as rh
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.env_config import EnvConfig
 from bidexhd.sim.scene import build_scenes
+from bidexhd.sim.servo_lead import commanded, servo_lags
+from bidexhd.sim.wrist_chart import hinge_rotation, identity_charts, lock_distance, with_charts
 from bidexhd.tasks.taskset import TaskSet
 from bidexhd.utils.rotations import quat_distance
 from factories import assert_fused_matches_torch, knife_taskset_file
@@ -39,13 +41,14 @@ def test_kinematic_replay_keeps_the_palms_within_the_validation_tolerance():
     scene = build_scenes(taskset(), None, [task])[0]
     ref = reference(0)
     assert ref.valid, ref.reason
-    data, quat, misses = mujoco.MjData(scene.model), np.zeros(4), 0
+    model = with_charts(scene.model, ref.wrist_chart)  # the hinge axes its wrist angles are about
+    data, quat, misses = mujoco.MjData(model), np.zeros(4), 0
     for k, row in enumerate(ref.track):  # GRAB at 50 fps and 50 Hz control: one row per demo frame
         frame = task.reference + k
         data.qpos[:] = scene.initial_qpos
         for s, side in enumerate(leap.SIDES):
             data.qpos[scene.sides[side].qpos_adr] = row[s]
-        mujoco.mj_kinematics(scene.model, data)
+        mujoco.mj_kinematics(model, data)
         for side in leap.SIDES:
             site = scene.sides[side].palm_site_id
             position = np.linalg.norm(data.site_xpos[site] - task.trajectory[f"{side}_palm_pos"][frame])
@@ -104,9 +107,55 @@ def test_cache_hit_and_miss_give_identical_arrays():
     for other in (hit, uncached):
         np.testing.assert_array_equal(other.stage1, miss.stage1)
         np.testing.assert_array_equal(other.track, miss.track)
+        np.testing.assert_array_equal(other.wrist_chart, miss.wrist_chart)
         assert other.segments == miss.segments and other.valid == miss.valid
     changed = rh.ReferenceConfig(grip_squeeze=0.2)
     assert rh.cache_key(taskset(), task, scene, changed) != rh.cache_key(taskset(), task, scene, rh.ReferenceConfig())
+
+
+def test_the_wrist_chart_keeps_the_reference_off_the_lock_and_the_env_runs_on_it():
+    """Each side's reference hinges stay at least as far from gimbal lock as on the world-aligned axes (and at least
+    `chart_keep_margin` wherever the chart was turned), and the env's physics turns its hinges about the same axes."""
+    task = taskset().tasks[0]
+    scene = build_scenes(taskset(), None, [task])[0]
+    charted = rh.build_reference(scene, task, rh.ReferenceConfig(wrist_chart=True))
+    world = reference(0)  # the default: world-aligned axes
+    np.testing.assert_array_equal(world.wrist_chart, identity_charts())
+    assert not np.allclose(charted.wrist_chart, identity_charts())  # this knife task's right hand turns near the lock
+    margin = rh.ReferenceConfig().chart_keep_margin
+    for s in range(2):
+        def distance(ref, chart):
+            rows = np.concatenate([ref.stage1[:, s], ref.track[:, s]])
+            return lock_distance(np.stack([hinge_rotation(r[3:6], chart) for r in rows]), chart[None])[0]
+        on_chart, on_world = distance(charted, charted.wrist_chart[s]), distance(world, np.eye(3))
+        assert on_chart >= min(on_world, margin) - 0.05  # the smoothing moves the rotations a little
+        if not np.allclose(charted.wrist_chart[s], np.eye(3)):
+            assert on_world < margin
+    env = residual_env(reference=rh.ReferenceConfig(wrist_chart=True))
+    try:
+        axes = env.physics.models[0].jnt_axis
+        for s, side in enumerate(leap.SIDES):
+            for k, name in enumerate(("wrist_rx", "wrist_ry", "wrist_rz")):
+                np.testing.assert_allclose(axes[env.scene.model.joint(f"{leap.PREFIX[side]}{name}").id],
+                                           env.wrist_charts[0, s][:, k])
+        np.testing.assert_allclose(env.wrist_charts[0], charted.wrist_chart)
+    finally:
+        env.close()
+
+
+def test_with_a_servo_lead_the_env_commands_the_led_rows_and_starts_from_the_poses():
+    env = residual_env(reference=rh.ReferenceConfig(servo_lead=1.0))
+    try:
+        ref, lags = env.reference, servo_lags(env.scene)
+        length = int(ref.stage1_length[0])
+        pose = np.stack([ref.stage1_pose[0, :length].numpy(), ref.stage1_pose[2, :length].numpy()], axis=1)
+        expected = commanded(pose.astype(np.float64), lags, env.scene.config.control_dt, 1.0)
+        np.testing.assert_allclose(ref.stage1[0, :length].numpy(), expected[:, 0], atol=1e-5)
+        np.testing.assert_allclose(ref.stage1[2, :length].numpy(), expected[:, 1], atol=1e-5)
+        assert np.abs(expected - pose).max() > 0.01  # the approach moves: the commands lead it
+        np.testing.assert_allclose(ref.stage1_pose[0, :length].numpy(), reference(0).stage1[:, 0], atol=1e-6)
+    finally:
+        env.close()
 
 
 def test_a_reference_that_cannot_be_built_is_flagged_with_empty_arrays(monkeypatch):
@@ -179,7 +228,7 @@ def test_reference_state_starts_pose_the_hands_and_advance_the_clock():
         for i in range(env.num_envs):
             frame = int(steps[i])
             joints = qpos[i, env._qpos_index.numpy()]
-            stage1 = env.reference.stage1
+            stage1 = env.reference.stage1_pose
             expected = np.concatenate([stage1[i, frame].numpy(), stage1[i + 2, frame].numpy()])
             np.testing.assert_allclose(joints, expected, atol=1e-5)
             assert int(env.episode_step[i]) == frame

@@ -8,14 +8,17 @@ from dataclasses import replace
 import mujoco
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from bidexhd.datasets.task_suite import build_demonstrations, load_suite
+from bidexhd.sim import leap_constants as leap
 from bidexhd.sim.replay import penetrations
 from bidexhd.sim.retarget import RetargetConfig, Retargeter, floating_wrist, frame_errors, retarget_task
 from bidexhd.sim.scene import SceneConfig, build_scene
 from bidexhd.tasks.builder import build_taskset
 from bidexhd.tasks.config import TaskBuildConfig
 from bidexhd.tasks.taskset import TaskSet
+from bidexhd.sim.wrist_chart import identity_charts, with_charts
 from bidexhd.utils.rotations import quat_distance
 
 GROUP = ("lift", "utensil", "shape")
@@ -73,9 +76,13 @@ def test_finger_contacts_keep_hands_out_of_the_objects(small_taskset, task):
     assert deep_kept.max() < 0.015
 
 
-def test_floating_wrist_is_exact_and_picks_the_nearer_branch(small_taskset, task):
+@pytest.mark.parametrize("charted", [False, True])
+def test_floating_wrist_is_exact_and_picks_the_nearer_branch(small_taskset, task, charted):
+    """On the world-aligned hinge axes and on random charts (the physics' hinge axes turned: sim/wrist_chart.py)."""
     scene = scene_for(small_taskset, task)
-    model, data, quat = scene.model, mujoco.MjData(scene.model), np.zeros(4)
+    charts = Rotation.random(2, random_state=1).as_matrix() if charted else identity_charts()
+    model = with_charts(scene.model, charts)
+    data, quat = mujoco.MjData(model), np.zeros(4)
     rng = np.random.default_rng(0)
     for _ in range(20):
         side = str(rng.choice(["left", "right"]))
@@ -84,7 +91,7 @@ def test_floating_wrist_is_exact_and_picks_the_nearer_branch(small_taskset, task
         target_quat /= np.linalg.norm(target_quat)
         target_pos = model.body(f"{index.prefix}wrist").pos + rng.uniform(-0.3, 0.3, 3)
         previous = rng.uniform(-3, 3, 6)
-        q = floating_wrist(scene, side, target_pos, target_quat, previous)
+        q = floating_wrist(scene, side, target_pos, target_quat, previous, charts[leap.SIDES.index(side)])
         data.qpos[:] = 0
         data.qpos[index.qpos_adr[:6]] = q
         mujoco.mj_kinematics(model, data)

@@ -30,6 +30,7 @@ from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.reward import TERM_KEYS
 from bidexhd.sim.scene import SceneConfig
 from bidexhd.sim.task_tensors import SIDE_OBJECT, SIDES
+from bidexhd.sim.wrist_chart import identity_charts
 from bidexhd.tasks.taskset import Task, TaskSet
 from bidexhd.utils.cache import atomic_savez
 from bidexhd.utils.manifest_npz import load_manifest_npz
@@ -57,6 +58,10 @@ class Recording:
     def scene_config(self) -> SceneConfig:
         fields = self.manifest["scene"]
         return SceneConfig(**{k: tuple(v) if isinstance(v, list) else v for k, v in fields.items()})
+
+    def wrist_chart(self) -> np.ndarray:
+        """(2, 3, 3): the wrist hinge axes the recorded env ran on (world-aligned in files recorded without)."""
+        return np.asarray(self.manifest.get("wrist_chart", identity_charts()), dtype=float)
 
     def check_taskset(self, taskset: TaskSet, taskset_path: str | Path) -> Task:
         """The recorded task of `taskset`; a one-line error naming both files when the set is another."""
@@ -89,6 +94,7 @@ def record_rollout(policy: RolloutPolicy, taskset_path: str | Path, task_id: str
     env = BimanualEnv(taskset, episodes, nthread=nthread, config=policy.env_config, tasks=[task])
     try:
         frames, lengths, metrics = _run(env, policy.make(env), task, max_steps or 2 * env.max_episode_length, seed)
+        wrist_chart = env.wrist_charts[0].tolist()
     finally:
         env.close()
     arrays = {key: np.stack([f[key] for f in frames], axis=1) for key in frames[0]}
@@ -102,7 +108,8 @@ def record_rollout(policy: RolloutPolicy, taskset_path: str | Path, task_id: str
                 "policy": policy.name, "policy_kind": policy.kind, "fps": float(env.control_hz),
                 "action_mode": policy.env_config.action_mode, "thresholds": list(policy.env_config.thresholds),
                 "reward_terms": sorted(k[len("reward."):] for k in arrays if k.startswith("reward.")),
-                "episode_metrics": metrics, "seed": seed, "scene": asdict(policy.env_config.scene)}
+                "episode_metrics": metrics, "seed": seed, "scene": asdict(policy.env_config.scene),
+                "wrist_chart": wrist_chart}
     return Recording(manifest, arrays)
 
 

@@ -9,7 +9,7 @@ MP4 (H.264) when the file asks for it and ffmpeg can write it, else a GIF next t
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -50,11 +50,13 @@ def render_rollout(recording: Recording, taskset: TaskSet, out: str | Path, *, e
                    height: int = 360, max_frames: int = 150, taskset_path: str | Path = "") -> RolloutVideo:
     from bidexhd.sim.render import Markers, framing_camera, render_frames
     from bidexhd.sim.scene import build_scenes
+    from bidexhd.sim.wrist_chart import with_charts
 
     if not 0 <= episode < recording.episodes:
         raise ValueError(f"episode {episode} is not in the rollout's {recording.episodes} episodes")
     task = recording.check_taskset(taskset, taskset_path or recording.manifest["taskset"])
     scene = build_scenes(taskset, recording.scene_config(), [task])[0]
+    scene = replace(scene, model=with_charts(scene.model, recording.wrist_chart()))  # the hinges the env ran on
     scene.model.vis.quality.offsamples = 0  # no multisampling: half the software-rendering time
     length = int(recording.arrays["lengths"][episode])
     chosen = np.unique(np.linspace(0, length - 1, min(max_frames, length)).round().astype(int))

@@ -37,7 +37,7 @@ from bidexhd.sim.observation_layout import (
 from bidexhd.sim.observation_layout import size as layout_size
 from bidexhd.sim.observations import side_observation
 from bidexhd.sim.physics import BatchedPhysics
-from bidexhd.sim.reference_hands import reference_hands
+from bidexhd.sim.reference_hands import ReferenceHands, reference_hands
 from bidexhd.sim.reference_tensors import (
     build_reference_tensors,
     feedforward_displacement,
@@ -47,11 +47,13 @@ from bidexhd.sim.reference_tensors import (
 )
 from bidexhd.sim.reward import side_reward
 from bidexhd.sim.scene import build_scenes
+from bidexhd.sim.servo_lead import servo_lags
 from bidexhd.sim.stages import StageTracker, tracking_frequency
 from bidexhd.sim.switch_starts import SwitchStatePool
 from bidexhd.sim.task_tensors import SIDES, build_task_tensors, object_identifiers
 from bidexhd.sim.terminations import object_lost, off_track
 from bidexhd.sim.torch_rotations import quat_rotate
+from bidexhd.sim.wrist_chart import identity_charts, with_charts
 from bidexhd.tasks.taskset import Task, TaskSet
 from bidexhd.utils.config_checks import require_count
 
@@ -94,14 +96,21 @@ class BimanualEnv:
                            or self.config.track_start_share > 0)
         scenes = (build_scenes(taskset, self.config.scene, self.tasks[:num_envs])  # only tasks some env runs
                   if self.backend == "cpu" or needs_reference else None)
+        references = self._references(taskset, scenes) if needs_reference else None
+        charts = ([r.wrist_chart for r in references] if references is not None
+                  else [identity_charts()] * len(self.tasks[:num_envs]))
+        self.wrist_charts = np.stack([charts[i % len(charts)] for i in range(num_envs)])
+        """(N, 2, 3, 3): each env's wrist hinge axes per side (sim/wrist_chart.py; world-aligned without a
+        reference)."""
         if self.backend == "warp":
             from bidexhd.sim.physics_warp import warp_physics  # Warp is an optional extra
 
             self.scene, self.physics, initial = warp_physics(taskset, self.config, self.tasks[:num_envs], num_envs,
-                                                             self.device)
+                                                             self.device, charts)
         else:
             self.scene = scenes[0]  # every scene shares this index layout (checked when the scenes are built)
-            self.physics = BatchedPhysics([scenes[i % len(scenes)].model for i in range(num_envs)],
+            models = [with_charts(scene.model, chart) for scene, chart in zip(scenes, charts, strict=True)]
+            self.physics = BatchedPhysics([models[i % len(models)] for i in range(num_envs)],
                                           self.scene.config.substeps, nthread or os.cpu_count() or 1)
             initial = [scene.initial_qpos for scene in scenes]
         self.control_hz = 1.0 / self.scene.config.control_dt
@@ -127,7 +136,7 @@ class BimanualEnv:
         self._residual_scale = np.zeros(2 * ACTION_SIZE, np.float32)  # read by joint_controls in residual mode only
         self._has_reference = np.zeros(num_envs, np.bool_)
         if needs_reference:
-            self._build_reference(taskset, scenes)
+            self._build_reference(references, scenes)
         self.prev_action = torch.zeros(2 * num_envs, ACTION_SIZE, device=self.device)
         self.targets = torch.zeros(num_envs, 2 * ACTION_SIZE)
         self.initial_obj_pos = torch.zeros(2 * num_envs, 3, device=self.device)
@@ -156,18 +165,21 @@ class BimanualEnv:
         fused = self.backend == "cpu" and self.device.type == "cpu" and self.config.fused_cpu_step
         self._fused = FusedPostStep(self) if fused else None
 
-    def _build_reference(self, taskset: TaskSet, scenes) -> None:
-        """Every env's reference joints (residual mode and reference-state starts); in residual mode also its next
-        targets and the episode limits they need."""
-        tasks = self.tasks[: self.num_envs]
+    def _references(self, taskset: TaskSet, scenes) -> list[ReferenceHands]:
+        """The reference hands of every task some env runs (residual mode and reference-state starts)."""
         reference_config = self.config.reference
         if reference_config.grasp_search.enabled:  # the search replays this env's own stage switch
             reference_config = replace(reference_config, grasp_search=replace(
                 reference_config.grasp_search, eps_succ=self.config.reward.eps_succ, u=self.config.u))
-        references = [reference_hands(taskset, task, scene, reference_config)
-                      for task, scene in zip(tasks, scenes, strict=True)]
+        return [reference_hands(taskset, task, scene, reference_config)
+                for task, scene in zip(self.tasks[: self.num_envs], scenes, strict=True)]
+
+    def _build_reference(self, references: list[ReferenceHands], scenes) -> None:
+        """Every env's reference joints; in residual mode also its next targets and the episode limits they need."""
+        tasks = self.tasks[: self.num_envs]
         initial = [np.stack([s.initial_qpos[getattr(s, side).qpos_adr] for side in SIDES]) for s in scenes]
-        self.reference = build_reference_tensors(references, initial, self.num_envs, self.device)
+        lead = (servo_lags(self.scene), self.scene.config.control_dt, self.config.reference.servo_lead)
+        self.reference = build_reference_tensors(references, initial, self.num_envs, self.device, lead)
         for task_id, reason in self.reference.missing.items():
             print(f"warning: task {task_id} has no reference hand trajectory ({reason}); its reference holds the "
                   "initial pose" + ("" if self._residual_mode else " and it never starts from a reference state"))
@@ -394,7 +406,7 @@ class BimanualEnv:
                 track_rows[second] = self._pose_on_track(env_ids[second], qpos, np.flatnonzero(second))
             posed = np.flatnonzero(frames)
             if posed.size:  # hands at their reference frame (left rows env, right rows env + N), objects untouched
-                self._pose_hands(qpos, posed, self.reference.stage1, env_ids[posed], frames[posed])
+                self._pose_hands(qpos, posed, self.reference.stage1_pose, env_ids[posed], frames[posed])
             if self._switch_pool is not None:
                 tasks = self.task_data.task_index[torch.as_tensor(env_ids, device=self.device)].cpu().numpy()
                 switched = ((draw >= share1 + share2) & (draw < share1 + share2 + c.switch_start_share)
@@ -429,7 +441,7 @@ class BimanualEnv:
         steps = np.maximum((length - 1) * f, 1)
         j = np.floor(self._rng.random(len(envs)) * steps).astype(np.int64)
         rows = np.minimum(j, self.reference.track_length.cpu().numpy()[envs] - 1)
-        self._pose_hands(qpos, at, self.reference.track, envs, rows)
+        self._pose_hands(qpos, at, self.reference.track_pose, envs, rows)
         index = torch.as_tensor(np.minimum(-(-j // f), length - 1), device=self.device)
         for side, adr in enumerate(self._object_qpos):  # gathered on the device: only these rows come back
             stacked = torch.as_tensor(envs + side * self.num_envs, device=self.device)

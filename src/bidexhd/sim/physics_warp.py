@@ -30,6 +30,7 @@ from bidexhd.sim.physics import inertia_in_body_frame
 from bidexhd.sim.scene import Scene
 from bidexhd.sim.scene_batched import ROLES, BatchedScene, build_batched_scene
 from bidexhd.sim.warp_config import WarpConfig
+from bidexhd.sim.wrist_chart import with_charts
 from bidexhd.tasks.taskset import Task, TaskSet
 
 BUFFER_OVERFLOWS = {mjw.OverflowType.NEFC: "constraint rows (njmax)", mjw.OverflowType.NJMAX_NNZ: "njmax_nnz",
@@ -210,8 +211,11 @@ class WarpPhysics:
 
 
 def warp_physics(taskset: TaskSet, config: EnvConfig, tasks: Sequence[Task], num_envs: int,
-                 device: str | torch.device) -> tuple[Scene, WarpPhysics, np.ndarray]:
-    """(index-layout scene, physics, per-task start configurations) for `BimanualEnv(backend="warp")`."""
+                 device: str | torch.device, charts: Sequence[np.ndarray]) -> tuple[Scene, WarpPhysics, np.ndarray]:
+    """(index-layout scene, physics, per-task start configurations) for `BimanualEnv(backend="warp")`; `charts`:
+    each task's wrist hinge axes (2, 3, 3; sim/wrist_chart.py)."""
     batched = build_batched_scene(taskset, config.scene, tasks)
+    charted = [with_charts(m, c) for m, c in zip(batched.row_models, charts, strict=True)]
+    batched = dataclasses.replace(batched, row_models=charted)
     physics = WarpPhysics(batched, num_envs, config.scene.substeps, device, config.warp)
     return batched.scene, physics, batched.initial_qpos

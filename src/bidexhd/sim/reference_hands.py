@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 
 import mujoco
 import numpy as np
@@ -38,12 +38,14 @@ from bidexhd.sim import leap_constants as leap
 from bidexhd.sim.grasp_search import EpisodePaths, GraspAdjust, GraspSearchConfig, search_grasps
 from bidexhd.sim.retarget import RetargetConfig, Retargeter, floating_wrist
 from bidexhd.sim.scene import Scene
+from bidexhd.sim.servo_lead import commanded, servo_lags
 from bidexhd.sim.stages import tracking_frequency
+from bidexhd.sim.wrist_chart import choose_chart, hinge_rotation, identity_charts, with_charts
 from bidexhd.tasks.taskset import Task, TaskSet
 from bidexhd.utils.cache import atomic_savez, cache_dir, digest
 from bidexhd.utils.rotations import matrix_to_quat, quat_distance, quat_to_matrix
 
-VERSION = 3
+VERSION = 4  # 4: wrist charts
 SIDE_JOINTS = leap.SIDE_DOF
 # Flexion joints of the LEAP hand (positive = closing); the abduction ("rot") joints are not squeezed.
 FLEXION = np.array([j for j, name in enumerate(leap.HAND_JOINTS) if not name.endswith("_rot")
@@ -87,6 +89,14 @@ class ReferenceConfig:
     grasp_search: GraspSearchConfig = field(default_factory=GraspSearchConfig)
     """Off by default: each side's placed grasp as the human's. On: the palm offset and closure that best hold the
     object when stage 1 is replayed physically (sim/grasp_search.py)."""
+    wrist_chart: bool = False
+    """Floating wrist: turn each side's hinge axes so that the episode's palm rotations stay away from gimbal lock
+    (sim/wrist_chart.py); the env's physics then uses the same axes. False: the world-aligned axes everywhere."""
+    chart_keep_margin: float = 0.6
+    """rad: the world-aligned chart is kept where every palm rotation of the episode stays this far from its lock."""
+    servo_lead: float = 0.0
+    """Fraction of each joint's servo lag by which the commanded reference leads its pose (sim/servo_lead.py): the
+    env's residual targets and the grasp search's replays play the commanded rows. 0: the poses themselves."""
 
 
 @dataclass
@@ -106,6 +116,8 @@ class ReferenceHands:
     reason: str = ""
     palm_error: dict[str, float] = field(default_factory=dict)
     """Over the tracked segment: median and max palm position (m) and rotation (rad) error, share missing."""
+    wrist_chart: np.ndarray = field(default_factory=identity_charts)
+    """(2, 3, 3): each side's hinge axes (columns), which the joints' wrist hinges are angles about."""
     grasp: dict = field(default_factory=dict)
     """With the grasp search: per side the human grasp's replay cost, the chosen grasp's, and its change; and
     "fallback", the reason, where the searched grasp's reference failed its checks and the human grasp's passed."""
@@ -130,14 +142,17 @@ def _start_pose(scene: Scene, side: str) -> np.ndarray:
 class _WristSolver:
     """Wrist (floating: closed form) or arm (palm-only differential IK, warm-started) joints for a palm pose."""
 
-    def __init__(self, scene: Scene, retargeter: Retargeter):
-        self.scene, self.retargeter = scene, retargeter
-        self.data = mujoco.MjData(scene.model)
+    def __init__(self, scene: Scene, retargeter: Retargeter, charts: np.ndarray | None = None):
+        self.charts = identity_charts() if charts is None else charts
+        self.scene = replace(scene, model=with_charts(scene.model, self.charts))
+        self.retargeter = retargeter
+        self.data = mujoco.MjData(self.scene.model)
+        self._retargeted = (scene.model, mujoco.MjData(scene.model))
 
     def solve(self, side: str, palm: np.ndarray, previous: np.ndarray) -> np.ndarray:
         quat = matrix_to_quat(palm[:3, :3])
         if self.scene.config.embodiment == "floating":
-            wrist = floating_wrist(self.scene, side, palm[:3, 3], quat, previous)
+            wrist = floating_wrist(self.scene, side, palm[:3, 3], quat, previous, self.charts[leap.SIDES.index(side)])
             return _unwrap(wrist, previous)
         import mink
 
@@ -157,12 +172,24 @@ class _WristSolver:
         return conf.q[adr].copy()
 
     def palm(self, side: str, joints: np.ndarray) -> np.ndarray:
-        """Forward kinematics: the palm site pose (4×4) of a side's 22 joints."""
-        data, index = self.data, self.scene.sides[side]
+        """Forward kinematics: the palm site pose (4×4) of a side's 22 joints (hinges on this solver's charts)."""
+        return self._palm(self.scene.model, self.data, side, joints)
+
+    def retargeted_palm(self, side: str, joints: np.ndarray) -> np.ndarray:
+        """The same for the retargeting's joints, whose hinges are on the world-aligned chart."""
+        return self._palm(*self._retargeted, side, joints)
+
+    def _palm(self, model: mujoco.MjModel, data: mujoco.MjData, side: str, joints: np.ndarray) -> np.ndarray:
+        index = self.scene.sides[side]
         data.qpos[:] = self.scene.initial_qpos
         data.qpos[index.qpos_adr] = joints
-        mujoco.mj_kinematics(self.scene.model, data)
+        mujoco.mj_kinematics(model, data)
         return _pose(data.site_xpos[index.palm_site_id].copy(), data.site_xmat[index.palm_site_id].reshape(3, 3).copy())
+
+    def hinge_rotations(self, side: str, rows: np.ndarray) -> np.ndarray:
+        """(T, 3, 3): the rotation the wrist hinges make at each row (22 joints) of this solver's reference."""
+        chart = self.charts[leap.SIDES.index(side)]
+        return np.stack([hinge_rotation(r[3:leap.WRIST_DOF], chart) for r in rows])
 
 
 def _unwrap(wrist: np.ndarray, previous: np.ndarray) -> np.ndarray:
@@ -248,7 +275,7 @@ def _side_reference(scene: Scene, task: Task, side: str, joints: np.ndarray, sol
     start = _start_pose(scene, side)
     squeeze = squeeze + adjust.closure * (squeeze > 0)
     # the human's palm relative to the object, frames 0..g, placed on the object's simulated start pose
-    relative = [np.linalg.inv(_object_pose(task, side, k)) @ solver.palm(side, joints[k]) @ adjust.offset
+    relative = [np.linalg.inv(_object_pose(task, side, k)) @ solver.retargeted_palm(side, joints[k]) @ adjust.offset
                 for k in range(g + 1)]
     placed = [start @ r for r in relative]
     initial = scene.initial_qpos[scene.sides[side].qpos_adr].copy()
@@ -277,7 +304,7 @@ def _side_reference(scene: Scene, task: Task, side: str, joints: np.ndarray, sol
     tracked = joints[g: task.end + 1].copy()
     previous = rows[-1][: leap.WRIST_DOF]
     for k in range(len(tracked)):  # keep the wrist branch continuous with the carry
-        palm = solver.palm(side, tracked[k]) @ adjust.offset
+        palm = solver.retargeted_palm(side, tracked[k]) @ adjust.offset
         tracked[k, : leap.WRIST_DOF] = previous = solver.solve(side, palm, previous)
     tracked[:, leap.WRIST_DOF:] += squeeze[leap.WRIST_DOF:]
     return np.stack(rows), (approach_end, grasp_end), _resample(tracked, f)
@@ -294,8 +321,10 @@ def build_reference(scene: Scene, task: Task, config: ReferenceConfig | None = N
         return _failed(task, embodiment, f"retargeting failed: {error}")
     if not all(np.isfinite(joints[s]).all() for s in leap.SIDES):
         return _failed(task, embodiment, "retargeting gave NaN or inf joints")
-    solver = _WristSolver(scene, retargeter)
     f = tracking_frequency(1.0 / scene.config.control_dt, task.fps)
+    solver = wrist_solver(scene, task, joints, retargeter, f, config)
+    scene = solver.scene  # the grasp search replays on the charted physics
+    human = {s: GraspAdjust() for s in leap.SIDES}
 
     def build(adjusts: dict[str, GraspAdjust]) -> ReferenceHands:
         return _assemble(scene, task, joints, solver, f, config, adjusts)
@@ -311,11 +340,14 @@ def build_reference(scene: Scene, task: Task, config: ReferenceConfig | None = N
                            reference.palm_error)
         return reference
 
-    human = {s: GraspAdjust() for s in leap.SIDES}
     if not config.grasp_search.enabled:
         return checked(human)
-    adjusts, grasp = search_grasps(scene, lambda a: _rows(build(a)), episode_paths(scene, task, config),
-                                   config.grasp_search)
+    lags, dt = servo_lags(scene), scene.config.control_dt
+
+    def commands(adjusts: dict[str, GraspAdjust]) -> tuple[np.ndarray, np.ndarray]:
+        return tuple(commanded(rows, lags, dt, config.servo_lead) for rows in _rows(build(adjusts)))
+
+    adjusts, grasp = search_grasps(scene, commands, episode_paths(scene, task, config), config.grasp_search)
     reference = checked(adjusts)
     if not reference.valid:  # the offset palms may leave the wrist's reach: keep the human grasp if it passes
         fallback = checked(human)
@@ -324,6 +356,30 @@ def build_reference(scene: Scene, task: Task, config: ReferenceConfig | None = N
             reference = fallback
     reference.grasp = grasp
     return reference
+
+
+def wrist_solver(scene: Scene, task: Task, joints: dict[str, np.ndarray], retargeter: Retargeter, f: int,
+                 config: ReferenceConfig) -> _WristSolver:
+    """The wrist solver of a task's reference: on its episode's charts (floating wrist, `wrist_chart`), else on
+    the world-aligned hinge axes."""
+    solver = _WristSolver(scene, retargeter)
+    if scene.config.embodiment != "floating" or not config.wrist_chart:
+        return solver
+    human = {s: GraspAdjust() for s in leap.SIDES}
+    return _WristSolver(scene, retargeter, _episode_charts(scene, task, joints, solver, f, config, human))
+
+
+def _episode_charts(scene: Scene, task: Task, joints: dict[str, np.ndarray], solver: _WristSolver, f: int,
+                    config: ReferenceConfig, human: dict[str, GraspAdjust]) -> np.ndarray:
+    """(2, 3, 3): each side's chart, from the hinge rotations of the human grasp's reference on the world-aligned
+    chart (a searched grasp turns the palm by a few tenths of a radian, within the chart's margin)."""
+    squeeze = np.zeros(SIDE_JOINTS)
+    charts = []
+    for side in leap.SIDES:
+        stage1, _, track = _side_reference(scene, task, side, joints[side], solver, f, squeeze, config, human[side])
+        charts.append(choose_chart(solver.hinge_rotations(side, np.concatenate([stage1, track])),
+                                   config.chart_keep_margin))
+    return np.stack(charts)
 
 
 def _rows(reference: ReferenceHands) -> tuple[np.ndarray, np.ndarray]:
@@ -364,7 +420,7 @@ def _assemble(scene: Scene, task: Task, joints: dict[str, np.ndarray], solver: _
     whole = _smooth(whole, scene, config)
     return ReferenceHands(task.task_id, scene.config.embodiment, whole[:length1], whole[length1:],
                           {"approach": [0, approach_end], "grasp": [approach_end, grasp_end],
-                           "carry": [grasp_end, length1]}, True)
+                           "carry": [grasp_end, length1]}, True, wrist_chart=solver.charts.copy())
 
 
 def _smooth(whole: np.ndarray, scene: Scene, config: ReferenceConfig) -> np.ndarray:
@@ -428,12 +484,13 @@ def reference_hands(taskset: TaskSet, task: Task, scene: Scene, config: Referenc
                 meta = json.loads(str(data["meta"]))
                 return ReferenceHands(task.task_id, meta["embodiment"], data["stage1"], data["track"],
                                       meta["segments"], meta["valid"], meta["reason"], meta["palm_error"],
-                                      meta.get("grasp", {}))
+                                      grasp=meta.get("grasp", {}), wrist_chart=data["wrist_chart"])
         except (OSError, ValueError, KeyError):
             pass  # a damaged cache entry is rebuilt
     reference = build_reference(scene, task, config)
     meta = {"embodiment": reference.embodiment, "segments": reference.segments, "valid": reference.valid,
             "reason": reference.reason, "palm_error": reference.palm_error, "grasp": reference.grasp}
     if use_cache:
-        atomic_savez(path, stage1=reference.stage1, track=reference.track, meta=np.array(json.dumps(meta)))
+        atomic_savez(path, stage1=reference.stage1, track=reference.track, wrist_chart=reference.wrist_chart,
+                     meta=np.array(json.dumps(meta)))
     return reference

@@ -20,23 +20,29 @@ from torch import Tensor
 
 from bidexhd.sim.leap_constants import HAND_DOF, WRIST_DOF
 from bidexhd.sim.reference_hands import ReferenceHands
+from bidexhd.sim.servo_lead import commanded
 from bidexhd.sim.stages import reference_frame
+
+Lead = tuple[np.ndarray, float, float]
+"""(servo lags (2, 22) s, control dt s, lead): how the commanded rows lead the poses (sim/servo_lead.py)."""
 
 
 @dataclass
 class ReferenceTensors:
-    stage1: Tensor  # (2N, L1max, 22) joint values, padded with each env's last row
+    stage1: Tensor  # (2N, L1max, 22) commanded joints (sim/servo_lead.py), padded with each env's last row
     stage1_length: Tensor  # (N,) long
-    track: Tensor  # (2N, L2max, 22)
+    track: Tensor  # (2N, L2max, 22) commanded joints
     track_length: Tensor  # (N,) long
     start_frames: np.ndarray  # (N,) rows [0, start_frames) of stage 1 a reference-state start may begin at
+    stage1_pose: Tensor  # (2N, L1max, 22) the poses themselves, which reference-state starts put the hands in
+    track_pose: Tensor  # (2N, L2max, 22)
     missing: dict[str, str] = field(default_factory=dict)  # task id -> why it has no reference
 
 
 def build_reference_tensors(references: Sequence[ReferenceHands], initial_joints: Sequence[np.ndarray],
-                            num_envs: int, device: torch.device) -> ReferenceTensors:
+                            num_envs: int, device: torch.device, lead: Lead | None = None) -> ReferenceTensors:
     """`references[m]` and `initial_joints[m]` ((2, 22): the scene's start joints) of task m; env i runs task
-    i mod M."""
+    i mod M. `lead`: (servo lags (2, 22), control dt, lead) of the commanded rows (none: the poses)."""
     missing = {r.task_id: r.reason for r in references if not r.valid}
     per_task = []
     for reference, initial in zip(references, initial_joints, strict=True):
@@ -54,12 +60,16 @@ def build_reference_tensors(references: Sequence[ReferenceHands], initial_joints
         return torch.as_tensor(np.concatenate([stacked[:, :, 0], stacked[:, :, 1]]), dtype=torch.float32,
                                device=device)
 
+    def command(rows: np.ndarray) -> np.ndarray:
+        return rows if lead is None else commanded(rows, *lead)
+
     return ReferenceTensors(
-        stage1=padded([e[0] for e in envs]),
+        stage1=padded([command(e[0]) for e in envs]),
         stage1_length=torch.as_tensor([len(e[0]) for e in envs], dtype=torch.long, device=device),
-        track=padded([e[1] for e in envs]),
+        track=padded([command(e[1]) for e in envs]),
         track_length=torch.as_tensor([len(e[1]) for e in envs], dtype=torch.long, device=device),
-        start_frames=np.array([e[2] for e in envs]), missing=missing)
+        start_frames=np.array([e[2] for e in envs]), stage1_pose=padded([e[0] for e in envs]),
+        track_pose=padded([e[1] for e in envs]), missing=missing)
 
 
 def reference_joints(ref: ReferenceTensors, step: Tensor, reach_step: Tensor, stage2: Tensor, ahead: int) -> Tensor:

@@ -19,10 +19,10 @@ import mink
 import mujoco
 import numpy as np
 from mink.tasks import BaseTask
-from scipy.spatial.transform import Rotation
 
 from bidexhd.sim import leap_constants as leap
 from bidexhd.sim.scene import PALM_DOWN, Scene
+from bidexhd.sim.wrist_chart import IDENTITY, hinge_angles
 from bidexhd.tasks.taskset import Task
 from bidexhd.utils.rotations import quat_distance, quat_to_matrix
 
@@ -206,18 +206,17 @@ def tip_targets(task: Task, side: str, frame: int, scale: float) -> np.ndarray:
 
 
 def floating_wrist(scene: Scene, side: str, palm_pos: np.ndarray, palm_quat: np.ndarray,
-                   previous: np.ndarray) -> np.ndarray:
+                   previous: np.ndarray, chart: np.ndarray = IDENTITY) -> np.ndarray:
     """Closed-form wrist joints of the floating embodiment for a palm pose: the wrist body sits at the
-    q = 0 palm centre, so the slides are the palm offset and the hinges (x, then y, then z, intrinsic)
-    the Euler angles of R_palm · PALM_DOWNᵀ. Of the two Euler solutions, the one nearest `previous`.
+    q = 0 palm centre, so the slides are the palm offset and the hinges (x, then y, then z, intrinsic, about the
+    chart's axes: `wrist_chart.py`) the Euler angles of R_palm · PALM_DOWNᵀ. Of the two Euler solutions, the one
+    nearest `previous`.
 
     Why: hinges limited to ±π trap differential IK at a limit when a hand turns past it (inspect tasks
     turn the tool by up to 180°, leaving 60° errors); the other solution is the same rotation within
     limits, at the price of a jump of the virtual wrist's joints."""
     start = scene.model.body(f"{leap.PREFIX[side]}wrist").pos
-    a, b, c = Rotation.from_matrix(quat_to_matrix(palm_quat) @ PALM_DOWN.T).as_euler("XYZ")
-    wrap = lambda x: (x + np.pi) % (2 * np.pi) - np.pi  # noqa: E731
-    branches = np.array([[a, b, c], [wrap(a + np.pi), wrap(np.pi - b), wrap(c + np.pi)]])
+    branches = hinge_angles(quat_to_matrix(palm_quat) @ PALM_DOWN.T, chart)
     limit = leap.WRIST_HINGE_RANGE
     branches = np.clip(branches, -limit, limit)
     best = branches[np.argmin(np.abs(branches - previous[3:]).sum(axis=1))]

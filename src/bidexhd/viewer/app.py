@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import threading
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,7 @@ import numpy as np
 from bidexhd.algorithms.rollout import Recording
 from bidexhd.sim.leap_constants import HANDED_OBJECT
 from bidexhd.sim.scene import Scene, build_scenes
+from bidexhd.sim.wrist_chart import with_charts
 from bidexhd.tasks.taskset import TaskSet
 from bidexhd.utils.rotations import quat_to_matrix
 from bidexhd.viewer.geometry import body_poses, geom_meshes
@@ -62,6 +64,8 @@ class Viewer:
         config = recording.scene_config() if recording else None
         self.task = task
         self.scene: Scene = build_scenes(self.taskset, config, [task])[0]
+        if recording is not None:  # its qpos are angles about the hinge axes the env ran on
+            self.scene = replace(self.scene, model=with_charts(self.scene.model, recording.wrist_chart()))
         self.timeline: Timeline = build_timeline(self.scene, task, recording)
         for layer in LAYERS:
             self.server.scene.remove_by_name(f"/{layer}")
@@ -131,12 +135,13 @@ class Viewer:
         if not reference.valid:
             return []
         rows = np.concatenate([reference.stage1, reference.track])
+        scene = replace(self.scene, model=with_charts(self.scene.model, reference.wrist_chart))  # its hinge axes
         paths = []
         for s, side in enumerate(SIDES):
-            index = self.scene.sides[side]
-            qpos = np.repeat(self.scene.initial_qpos[None], len(rows), 0)
+            index = scene.sides[side]
+            qpos = np.repeat(scene.initial_qpos[None], len(rows), 0)
             qpos[:, index.qpos_adr] = rows[:, s]
-            paths.append(np.stack([_site_position(self.scene, q, index.palm_site_id) for q in qpos[::2]]))
+            paths.append(np.stack([_site_position(scene, q, index.palm_site_id) for q in qpos[::2]]))
         return paths
 
     def _add_rollout_paths(self) -> None:
