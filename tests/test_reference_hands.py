@@ -123,11 +123,12 @@ def test_the_wrist_chart_keeps_the_reference_off_the_lock_and_the_env_runs_on_it
     np.testing.assert_array_equal(world.wrist_chart, identity_charts())
     assert not np.allclose(charted.wrist_chart, identity_charts())  # this knife task's right hand turns near the lock
     margin = rh.ReferenceConfig().chart_keep_margin
+    def distance(ref, s, chart):
+        rows = np.concatenate([ref.stage1[:, s], ref.track[:, s]])
+        return lock_distance(np.stack([hinge_rotation(r[3:6], chart) for r in rows]), chart[None])[0]
+
     for s in range(2):
-        def distance(ref, chart):
-            rows = np.concatenate([ref.stage1[:, s], ref.track[:, s]])
-            return lock_distance(np.stack([hinge_rotation(r[3:6], chart) for r in rows]), chart[None])[0]
-        on_chart, on_world = distance(charted, charted.wrist_chart[s]), distance(world, np.eye(3))
+        on_chart, on_world = distance(charted, s, charted.wrist_chart[s]), distance(world, s, np.eye(3))
         assert on_chart >= min(on_world, margin) - 0.05  # the smoothing moves the rotations a little
         if not np.allclose(charted.wrist_chart[s], np.eye(3)):
             assert on_world < margin

@@ -15,10 +15,10 @@ from bidexhd.sim import leap_constants as leap
 from bidexhd.sim.replay import penetrations
 from bidexhd.sim.retarget import RetargetConfig, Retargeter, floating_wrist, frame_errors, retarget_task
 from bidexhd.sim.scene import SceneConfig, build_scene
+from bidexhd.sim.wrist_chart import identity_charts, with_charts
 from bidexhd.tasks.builder import build_taskset
 from bidexhd.tasks.config import TaskBuildConfig
 from bidexhd.tasks.taskset import TaskSet
-from bidexhd.sim.wrist_chart import identity_charts, with_charts
 from bidexhd.utils.rotations import quat_distance
 
 GROUP = ("lift", "utensil", "shape")
