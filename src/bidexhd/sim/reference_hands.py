@@ -45,7 +45,7 @@ from bidexhd.tasks.taskset import Task, TaskSet
 from bidexhd.utils.cache import atomic_savez, cache_dir, digest
 from bidexhd.utils.rotations import matrix_to_quat, quat_distance, quat_to_matrix
 
-VERSION = 4  # 4: wrist charts
+VERSION = 4  # 4: wrist charts and servo lead (`LATER_OPTIONS`)
 SIDE_JOINTS = leap.SIDE_DOF
 # Flexion joints of the LEAP hand (positive = closing); the abduction ("rot") joints are not squeezed.
 FLEXION = np.array([j for j, name in enumerate(leap.HAND_JOINTS) if not name.endswith("_rot")
@@ -466,10 +466,18 @@ def _failed(task: Task, embodiment: str, reason: str, palm_error: dict | None = 
     return ReferenceHands(task.task_id, embodiment, empty, empty.copy(), {}, False, reason, palm_error or {})
 
 
+LATER_OPTIONS = {"wrist_chart": False, "chart_keep_margin": 0.6, "servo_lead": 0.0}
+"""Options of version 4 with the values that build exactly version 3's references: at those values the key is
+version 3's, so the references built before they existed (≈50 CPU-s each with the grasp search) stay valid."""
+
+
 def cache_key(taskset: TaskSet, task: Task, scene: Scene, config: ReferenceConfig) -> str:
     assets = [taskset.assets[m] for m in (task.tool_mesh, task.object_mesh)]
-    return digest(VERSION, task.task_id, task.reference, task.end, task.fps,
-                  *(task.trajectory[k] for k in sorted(task.trajectory)), asdict(scene.config), asdict(config),
+    options, version = asdict(config), VERSION
+    if all(options[k] == v for k, v in LATER_OPTIONS.items()):
+        options, version = {k: v for k, v in options.items() if k not in LATER_OPTIONS}, 3
+    return digest(version, task.task_id, task.reference, task.end, task.fps,
+                  *(task.trajectory[k] for k in sorted(task.trajectory)), asdict(scene.config), options,
                   *(piece for a in assets for piece in a.convex_pieces), scene.initial_qpos)
 
 
@@ -484,7 +492,8 @@ def reference_hands(taskset: TaskSet, task: Task, scene: Scene, config: Referenc
                 meta = json.loads(str(data["meta"]))
                 return ReferenceHands(task.task_id, meta["embodiment"], data["stage1"], data["track"],
                                       meta["segments"], meta["valid"], meta["reason"], meta["palm_error"],
-                                      grasp=meta.get("grasp", {}), wrist_chart=data["wrist_chart"])
+                                      grasp=meta.get("grasp", {}),
+                                      wrist_chart=data["wrist_chart"] if "wrist_chart" in data else identity_charts())
         except (OSError, ValueError, KeyError):
             pass  # a damaged cache entry is rebuilt
     reference = build_reference(scene, task, config)

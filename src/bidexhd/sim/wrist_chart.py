@@ -5,8 +5,8 @@ middle angle of ±90° the first and last axes line up (gimbal lock): there, a s
 and opposite turns of the first and last hinges, and the position servos that drive them lag far behind. With
 the world-aligned axes the lock is a palm turned 90° about the world y axis from palm-down: the palm facing the
 other hand, which is how people hold cups, bottles and mugs. Measured on the default suite (session 13,
-BENCHMARKS.md): 27 of 43 tasks bring a reference hand within 0.37 rad of the lock in their tracked segment, and a
-replayed reference there lags its wrist by up to 1.6 rad and drops the object.
+BENCHMARKS.md): 28 of 43 tasks bring a reference hand within 0.37 rad of the lock during their episode, and the
+replayed references of pour trail their wrist hinges by 1.0–2.2 rad there.
 
 A chart C (a rotation) turns the hinge axes to C's columns: the hand's rotation is then C · Rxyz(a, b, c) · Cᵀ,
 so q = 0 is still the palm-down start and only where the lock lies moves. `choose_chart` picks, from a fixed set
