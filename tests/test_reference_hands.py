@@ -109,8 +109,10 @@ def test_cache_hit_and_miss_give_identical_arrays():
         np.testing.assert_array_equal(other.track, miss.track)
         np.testing.assert_array_equal(other.wrist_chart, miss.wrist_chart)
         assert other.segments == miss.segments and other.valid == miss.valid
-    changed = rh.ReferenceConfig(grip_squeeze=0.2)
-    assert rh.cache_key(taskset(), task, scene, changed) != rh.cache_key(taskset(), task, scene, rh.ReferenceConfig())
+    keys = {rh.cache_key(taskset(), task, scene, c) for c in (
+        rh.ReferenceConfig(), rh.ReferenceConfig(grip_squeeze=0.2), rh.ReferenceConfig(wrist_chart=True),
+        rh.ReferenceConfig(servo_lead=1.0), rh.ReferenceConfig(wrist_chart=True, servo_lead=1.0))}
+    assert len(keys) == 5  # every option that changes the reference changes its key
 
 
 def test_the_wrist_chart_keeps_the_reference_off_the_lock_and_the_env_runs_on_it():
