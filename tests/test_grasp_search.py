@@ -138,3 +138,34 @@ def test_a_searched_grasp_out_of_the_wrists_reach_falls_back_to_the_human_grasp(
     np.testing.assert_array_equal(kept.stage1, human.stage1)
     np.testing.assert_array_equal(kept.track, human.track)
     assert "palms miss their targets" in kept.grasp["fallback"] and kept.grasp["left"] == summary["left"]
+
+
+def test_reach_moves_first_round_palms_toward_the_object_and_nothing_else():
+    from bidexhd.sim.grasp_search import _sample
+
+    towards = np.array([0.0, 0.6, 0.8])
+    config = GraspSearchConfig(translation=0.0, rotation=0.0, closure=0.0, reach=0.05)
+    rng = np.random.default_rng(0)
+    moves = np.array([_sample(rng, GraspAdjust(), config, 1.0, towards).offset[:3, 3] for _ in range(200)])
+    along = moves @ towards
+    np.testing.assert_allclose(moves, along[:, None] * towards[None], atol=1e-12)  # only along the direction
+    assert along.min() >= 0.0 and along.max() <= 0.05 and along.max() > 0.04
+    # without a direction (reach off, or later rounds) the draws are the old ones, bit for bit
+    plain = GraspSearchConfig()
+    a = _sample(np.random.default_rng(3), GraspAdjust(), plain, 1.0)
+    b = _sample(np.random.default_rng(3), GraspAdjust(), replace(plain, reach=0.05), 1.0, None)
+    np.testing.assert_array_equal(a.offset, b.offset)
+    assert a.closure == b.closure
+
+
+def test_the_direction_to_the_object_points_at_its_centre():
+    scene, task = scene_and_task()
+    solver, _ = _builder(rh.ReferenceConfig())
+    joints = rh.Retargeter(scene, rh.ReferenceConfig().retarget).retarget(task).joints
+    towards = rh._towards_objects(task, joints, solver)
+    for side in leap.SIDES:
+        palm = solver.retargeted_palm(side, joints[side][task.reference])
+        key = leap.HANDED_OBJECT[side]
+        centre = rh._object_pose(task, side, task.reference) @ np.append(task.centres[f"{key}_geometric_centre"], 1)
+        direction = centre[:3] - palm[:3, 3]
+        np.testing.assert_allclose(palm[:3, :3] @ towards[side], direction / np.linalg.norm(direction), atol=1e-9)

@@ -45,6 +45,10 @@ class GraspSearchConfig:
     """rad: σ of the palm offset's rotation vector components."""
     closure: float = 0.15
     """rad: σ of the extra flexion-joint closure (added to `ReferenceConfig.grip_squeeze`)."""
+    reach: float = 0.0
+    """m: first-round candidates also move the palm toward the object's centre by a uniform draw in [0, reach]
+    (the retargeting keeps the larger LEAP palm out of the object, so the placed palm often stands centimetres off
+    it and only fingertips touch); 0: off."""
     hold_steps: int = 20
     """Control steps stage 1 may overrun its reference before every further step without the switch costs ε_succ."""
     eps_succ: float = 0.1
@@ -88,10 +92,13 @@ class EpisodePaths:
     """Control steps per tracked frame."""
 
 
-def _sample(rng: np.random.Generator, around: GraspAdjust, config: GraspSearchConfig, scale: float) -> GraspAdjust:
+def _sample(rng: np.random.Generator, around: GraspAdjust, config: GraspSearchConfig, scale: float,
+            towards: np.ndarray | None = None) -> GraspAdjust:
     delta = np.eye(4)
     delta[:3, :3] = Rotation.from_rotvec(rng.normal(0.0, config.rotation * scale, 3)).as_matrix()
     delta[:3, 3] = rng.normal(0.0, config.translation * scale, 3)
+    if towards is not None:
+        delta[:3, 3] += towards * rng.uniform(0.0, config.reach)
     return GraspAdjust(around.offset @ delta, around.closure + float(rng.normal(0.0, config.closure * scale)))
 
 
@@ -139,16 +146,18 @@ def replay_costs(scene: Scene, references: list[tuple[np.ndarray, np.ndarray]], 
     return costs
 
 
-def search_grasps(scene: Scene, build: Builder, paths: EpisodePaths,
-                  config: GraspSearchConfig) -> tuple[dict[str, GraspAdjust], dict]:
-    """The best adjust per side and a summary (the human grasp's cost and the chosen one's, per side)."""
+def search_grasps(scene: Scene, build: Builder, paths: EpisodePaths, config: GraspSearchConfig,
+                  towards: dict[str, np.ndarray] | None = None) -> tuple[dict[str, GraspAdjust], dict]:
+    """The best adjust per side and a summary (the human grasp's cost and the chosen one's, per side). `towards`:
+    per side the unit vector, in the human palm's frame, to its object's centre (used with `config.reach`)."""
     rng = np.random.default_rng(config.seed)
     best = {s: GraspAdjust() for s in leap.SIDES}
     best_cost = {s: np.inf for s in leap.SIDES}
     human_cost = {}
     for round_index in range(config.rounds):
         scale = config.shrink ** round_index
-        candidates = [dict(best)] + [{s: _sample(rng, best[s], config, scale) for s in leap.SIDES}
+        reach = towards if towards is not None and config.reach > 0 and round_index == 0 else {}
+        candidates = [dict(best)] + [{s: _sample(rng, best[s], config, scale, reach.get(s)) for s in leap.SIDES}
                                      for _ in range(config.candidates - 1)]
         costs = replay_costs(scene, [build(adjusts) for adjusts in candidates], paths, config)
         for s_index, side in enumerate(leap.SIDES):

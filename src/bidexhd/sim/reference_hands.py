@@ -347,7 +347,8 @@ def build_reference(scene: Scene, task: Task, config: ReferenceConfig | None = N
     def commands(adjusts: dict[str, GraspAdjust]) -> tuple[np.ndarray, np.ndarray]:
         return tuple(commanded(rows, lags, dt, config.servo_lead) for rows in _rows(build(adjusts)))
 
-    adjusts, grasp = search_grasps(scene, commands, episode_paths(scene, task, config), config.grasp_search)
+    adjusts, grasp = search_grasps(scene, commands, episode_paths(scene, task, config), config.grasp_search,
+                                   _towards_objects(task, joints, solver))
     reference = checked(adjusts)
     if not reference.valid:  # the offset palms may leave the wrist's reach: keep the human grasp if it passes
         fallback = checked(human)
@@ -380,6 +381,18 @@ def _episode_charts(scene: Scene, task: Task, joints: dict[str, np.ndarray], sol
         charts.append(choose_chart(solver.hinge_rotations(side, np.concatenate([stage1, track])),
                                    config.chart_keep_margin))
     return np.stack(charts)
+
+
+def _towards_objects(task: Task, joints: dict[str, np.ndarray], solver: _WristSolver) -> dict[str, np.ndarray]:
+    """Per side, the unit vector in the human palm's frame (reference frame) to its object's geometric centre."""
+    out = {}
+    for side in leap.SIDES:
+        palm = solver.retargeted_palm(side, joints[side][task.reference])
+        centre = _object_pose(task, side, task.reference) @ np.append(
+            task.centres[f"{leap.HANDED_OBJECT[side]}_geometric_centre"], 1.0)
+        local = (np.linalg.inv(palm) @ centre)[:3]
+        out[side] = local / max(np.linalg.norm(local), 1e-9)
+    return out
 
 
 def _rows(reference: ReferenceHands) -> tuple[np.ndarray, np.ndarray]:
@@ -467,15 +480,18 @@ def _failed(task: Task, embodiment: str, reason: str, palm_error: dict | None = 
 
 
 LATER_OPTIONS = {"wrist_chart": False, "chart_keep_margin": 0.6, "servo_lead": 0.0}
-"""Options of version 4 with the values that build exactly version 3's references: at those values the key is
-version 3's, so the references built before they existed (≈50 CPU-s each with the grasp search) stay valid."""
+"""Options of version 4 with the values that build exactly version 3's references (and `grasp_search.reach` 0):
+at those values the key is version 3's, so the references built before they existed (≈50 CPU-s each with the
+grasp search) stay valid."""
 
 
 def cache_key(taskset: TaskSet, task: Task, scene: Scene, config: ReferenceConfig) -> str:
     assets = [taskset.assets[m] for m in (task.tool_mesh, task.object_mesh)]
     options, version = asdict(config), VERSION
-    if all(options[k] == v for k, v in LATER_OPTIONS.items()):
-        options, version = {k: v for k, v in options.items() if k not in LATER_OPTIONS}, 3
+    search = options["grasp_search"]
+    if all(options[k] == v for k, v in LATER_OPTIONS.items()) and search["reach"] == 0.0:
+        options = {k: v for k, v in options.items() if k not in LATER_OPTIONS}
+        options["grasp_search"], version = {k: v for k, v in search.items() if k != "reach"}, 3
     return digest(version, task.task_id, task.reference, task.end, task.fps,
                   *(task.trajectory[k] for k in sorted(task.trajectory)), asdict(scene.config), options,
                   *(piece for a in assets for piece in a.convex_pieces), scene.initial_qpos)
