@@ -347,8 +347,8 @@ def build_reference(scene: Scene, task: Task, config: ReferenceConfig | None = N
     def commands(adjusts: dict[str, GraspAdjust]) -> tuple[np.ndarray, np.ndarray]:
         return tuple(commanded(rows, lags, dt, config.servo_lead) for rows in _rows(build(adjusts)))
 
-    adjusts, grasp = search_grasps(scene, commands, episode_paths(scene, task, config), config.grasp_search,
-                                   _towards_objects(task, joints, solver))
+    towards = _towards_objects(task, joints, solver) if config.grasp_search.reach > 0 else None
+    adjusts, grasp = search_grasps(scene, commands, episode_paths(scene, task, config), config.grasp_search, towards)
     reference = checked(adjusts)
     if not reference.valid:  # the offset palms may leave the wrist's reach: keep the human grasp if it passes
         fallback = checked(human)
