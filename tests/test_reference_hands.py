@@ -111,8 +111,10 @@ def test_cache_hit_and_miss_give_identical_arrays():
         assert other.segments == miss.segments and other.valid == miss.valid
     keys = {rh.cache_key(taskset(), task, scene, c) for c in (
         rh.ReferenceConfig(), rh.ReferenceConfig(grip_squeeze=0.2), rh.ReferenceConfig(wrist_chart=True),
-        rh.ReferenceConfig(servo_lead=1.0), rh.ReferenceConfig(wrist_chart=True, servo_lead=1.0))}
-    assert len(keys) == 5  # every option that changes the reference changes its key
+        rh.ReferenceConfig(servo_lead=1.0), rh.ReferenceConfig(wrist_chart=True, servo_lead=1.0),
+        rh.ReferenceConfig(grasp_approach="preshape"),
+        rh.ReferenceConfig(grasp_approach="preshape", close_seconds=0.6))}
+    assert len(keys) == 7  # every option that changes the reference changes its key
 
 
 def test_the_wrist_chart_keeps_the_reference_off_the_lock_and_the_env_runs_on_it():
@@ -159,6 +161,43 @@ def test_with_a_servo_lead_the_env_commands_the_led_rows_and_starts_from_the_pos
         np.testing.assert_allclose(ref.stage1_pose[0, :length].numpy(), reference(0).stage1[:, 0], atol=1e-6)
     finally:
         env.close()
+
+
+def test_the_preshaped_approach_backs_off_opens_moves_straight_in_and_closes_on_the_grasp():
+    """Unsmoothed rows of one side: the approach ends `preshape_standoff` back from the grasp's palm, on the line from
+    the object's centre, with the flexion joints opened; the palm then moves along that line onto the grasp and
+    stays while the fingers close onto the grasp's fingers; the carry and track are the human approach's."""
+    task = taskset().tasks[0]
+    scene = build_scenes(taskset(), None, [task])[0]
+    config = rh.ReferenceConfig(grasp_approach="preshape")
+    retargeter = rh.Retargeter(scene, config.retarget)
+    joints = retargeter.retarget(task).joints
+    solver, squeeze, dt = rh._WristSolver(scene, retargeter), np.zeros(leap.SIDE_DOF), scene.config.control_dt
+    flexion = rh.FLEXION - leap.WRIST_DOF
+    for side in leap.SIDES:
+        key = leap.HANDED_OBJECT[side]
+        start = rh._start_pose(scene, side)
+        centre = (start @ np.append(task.centres[f"{key}_geometric_centre"], 1.0))[:3]
+        args = (scene, task, side, joints[side], solver, 1, squeeze)
+        stage1, (approach_end, grasp_end), track = rh._side_reference(*args, config, rh.GraspAdjust())
+        human1, (_, human_grasp_end), human_track = rh._side_reference(*args, rh.ReferenceConfig(), rh.GraspAdjust())
+        palms = np.stack([solver.palm(side, row)[:3, 3] for row in stage1])
+        grasp_palm = palms[grasp_end - 1]
+        line = (grasp_palm - centre) / np.linalg.norm(grasp_palm - centre)
+        np.testing.assert_allclose(palms[approach_end - 1], grasp_palm + config.preshape_standoff * line, atol=2e-3)
+        inserting = palms[approach_end - 1 : grasp_end] - grasp_palm
+        off_line = inserting - (inserting @ line)[:, None] * line
+        assert np.linalg.norm(off_line, axis=1).max() < 2e-3
+        closing = round(config.close_seconds / dt) + config.grip_steps  # closing, then the (here zero) squeeze
+        assert np.linalg.norm(palms[grasp_end - closing : grasp_end] - grasp_palm, axis=1).max() < 2e-3
+        grasp_hand = joints[side][task.reference, leap.WRIST_DOF:]
+        np.testing.assert_allclose(stage1[grasp_end - 1, leap.WRIST_DOF:], grasp_hand, atol=1e-9)
+        opened = grasp_hand[flexion] - stage1[approach_end - 1, leap.WRIST_DOF:][flexion]
+        low = scene.sides[side].ctrl_range[leap.WRIST_DOF:, 0][flexion]
+        np.testing.assert_allclose(opened, np.minimum(config.preshape_opening,
+                                                      np.maximum(grasp_hand[flexion] - low, 0)), atol=1e-9)
+        np.testing.assert_allclose(stage1[grasp_end:], human1[human_grasp_end:], atol=1e-6)
+        np.testing.assert_allclose(track, human_track, atol=1e-6)
 
 
 def test_a_reference_that_cannot_be_built_is_flagged_with_empty_arrays(monkeypatch):

@@ -28,6 +28,7 @@ from __future__ import annotations
 import json
 import math
 from dataclasses import asdict, dataclass, field, replace
+from typing import Literal
 
 import mujoco
 import numpy as np
@@ -45,7 +46,7 @@ from bidexhd.tasks.taskset import Task, TaskSet
 from bidexhd.utils.cache import atomic_savez, cache_dir, digest
 from bidexhd.utils.rotations import matrix_to_quat, quat_distance, quat_to_matrix
 
-VERSION = 4  # 4: wrist charts and servo lead (`LATER_OPTIONS`)
+VERSION = 5  # 4: wrist charts and servo lead; 5: the pre-shaped grasp approach (`LATER_OPTIONS`)
 SIDE_JOINTS = leap.SIDE_DOF
 # Flexion joints of the LEAP hand (positive = closing); the abduction ("rot") joints are not squeezed.
 FLEXION = np.array([j for j, name in enumerate(leap.HAND_JOINTS) if not name.endswith("_rot")
@@ -97,6 +98,19 @@ class ReferenceConfig:
     servo_lead: float = 0.0
     """Fraction of each joint's servo lag by which the commanded reference leads its pose (sim/servo_lead.py): the
     env's residual targets and the grasp search's replays play the commanded rows. 0: the poses themselves."""
+    grasp_approach: Literal["human", "preshape"] = "human"
+    """How the hand reaches its grasp. "human": the human's own motion relative to the object (frames 0 … g).
+    "preshape": the grasp's palm pose backed off `preshape_standoff` from the object's centre with the flexion
+    joints opened by `preshape_opening`, then straight in, then every finger closes at once (the human's motion
+    sweeps the larger LEAP hand into the objects and knocks them over before any grasp: BENCHMARKS.md, session 14)."""
+    preshape_standoff: float = 0.05
+    """m: the pre-grasp palm stands this far back from the grasp, on the line from the object's centre."""
+    preshape_opening: float = 0.5
+    """rad: the pre-grasp's flexion joints are the grasp's opened by this (within their range)."""
+    insert_seconds: float = 0.5
+    """Duration of the straight move from the pre-grasp onto the grasp (fingers still open)."""
+    close_seconds: float = 0.4
+    """Duration of the fingers' closing from the pre-shape onto the grasp's fingers (minimum jerk)."""
 
 
 @dataclass
@@ -285,18 +299,35 @@ def _side_reference(scene: Scene, task: Task, side: str, joints: np.ndarray, sol
         for pose, hand in zip(poses, fingers, strict=True):
             rows.append(np.concatenate([solver.solve(side, pose, rows[-1][: leap.WRIST_DOF]), hand]))
 
-    above = placed[0].copy()
+    preshape = config.grasp_approach == "preshape"
+    if preshape:
+        low = scene.sides[side].ctrl_range[leap.WRIST_DOF:, 0]
+        hand = joints[g, leap.WRIST_DOF:]
+        opening = np.zeros(leap.HAND_DOF)
+        opening[FLEXION - leap.WRIST_DOF] = config.preshape_opening
+        open_hand = np.maximum(hand - opening, np.minimum(low, hand))
+        first, first_hand = _pregrasp(task, side, start, placed[g], config.preshape_standoff), open_hand
+    else:
+        first, first_hand = placed[0], joints[0, leap.WRIST_DOF:]
+    above = first.copy()
     above[2, 3] += config.approach_clearance
     path = _pose_path(solver.palm(side, initial), above, config.approach_speed, config.approach_turn_speed, dt)
     add_poses(path, [initial[leap.WRIST_DOF:]] * len(path))
-    descent = _pose_path(above, placed[0], config.approach_speed, config.approach_turn_speed, dt,
+    descent = _pose_path(above, first, config.approach_speed, config.approach_turn_speed, dt,
                          min_steps=round(config.descend_seconds / dt))
     blend = _min_jerk(len(descent))[:, None]
-    add_poses(descent, (1 - blend) * initial[leap.WRIST_DOF:] + blend * joints[0, leap.WRIST_DOF:])
+    add_poses(descent, (1 - blend) * initial[leap.WRIST_DOF:] + blend * first_hand)
     approach_end = len(rows)
-    grasp_frames = _resample(np.stack(placed), f)
-    poses = [_pose(p[:3, 3], Rotation.from_matrix(p[:3, :3]).as_matrix()) for p in grasp_frames]  # re-orthonormal
-    add_poses(poses, _resample(joints[: g + 1, leap.WRIST_DOF:], f))
+    if preshape:
+        insert = _pose_path(first, placed[g], config.approach_speed, config.approach_turn_speed, dt,
+                            min_steps=round(config.insert_seconds / dt))
+        add_poses(insert, [open_hand] * len(insert))
+        close = _min_jerk(max(1, round(config.close_seconds / dt)))[:, None]
+        add_poses([placed[g]] * len(close), (1 - close) * open_hand + close * joints[g, leap.WRIST_DOF:])
+    else:
+        grasp_frames = _resample(np.stack(placed), f)
+        poses = [_pose(p[:3, 3], Rotation.from_matrix(p[:3, :3]).as_matrix()) for p in grasp_frames]  # orthonormal
+        add_poses(poses, _resample(joints[: g + 1, leap.WRIST_DOF:], f))
     rows.extend(rows[-1] + r * squeeze for r in _min_jerk(config.grip_steps)[:, None])
     grasp_end = len(rows)
     carried = _pose_path(start, _object_pose(task, side, g), config.carry_speed, config.carry_turn_speed, dt)
@@ -381,6 +412,15 @@ def _episode_charts(scene: Scene, task: Task, joints: dict[str, np.ndarray], sol
         charts.append(choose_chart(solver.hinge_rotations(side, np.concatenate([stage1, track])),
                                    config.chart_keep_margin))
     return np.stack(charts)
+
+
+def _pregrasp(task: Task, side: str, start: np.ndarray, grasp: np.ndarray, standoff: float) -> np.ndarray:
+    """The grasp's palm pose moved `standoff` back along the line from the object's centre (object at `start`)."""
+    centre = start @ np.append(task.centres[f"{leap.HANDED_OBJECT[side]}_geometric_centre"], 1.0)
+    away = grasp[:3, 3] - centre[:3]
+    out = grasp.copy()
+    out[:3, 3] += standoff * away / max(np.linalg.norm(away), 1e-9)
+    return out
 
 
 def _towards_objects(task: Task, joints: dict[str, np.ndarray], solver: _WristSolver) -> dict[str, np.ndarray]:
@@ -479,8 +519,9 @@ def _failed(task: Task, embodiment: str, reason: str, palm_error: dict | None = 
     return ReferenceHands(task.task_id, embodiment, empty, empty.copy(), {}, False, reason, palm_error or {})
 
 
-LATER_OPTIONS = {"wrist_chart": False, "chart_keep_margin": 0.6, "servo_lead": 0.0}
-"""Options of version 4 with the values that build exactly version 3's references (and `grasp_search.reach` 0):
+LATER_OPTIONS = {"wrist_chart": False, "chart_keep_margin": 0.6, "servo_lead": 0.0, "grasp_approach": "human",
+                 "preshape_standoff": 0.05, "preshape_opening": 0.5, "insert_seconds": 0.5, "close_seconds": 0.4}
+"""Options since version 4 with the values that build exactly version 3's references (and `grasp_search.reach` 0):
 at those values the key is version 3's, so the references built before they existed (≈50 CPU-s each with the
 grasp search) stay valid."""
 
