@@ -179,6 +179,11 @@ def test_env_overrides_and_their_errors():
     assert (env.episode_length, env.reward.gate, env.include_targets, env.seed) == (50, "or", False, 7)
     with pytest.raises(ValueError, match="no such field"):
         TeacherConfig(env_overrides={"reward.nope": 1}).env_config()
+    for key, allowed in (("action_mode", "'absolute', 'delta', 'residual'"), ("reference.grasp_approach", "'human'")):
+        with pytest.raises(ValueError, match=f"'{key}': 'sideways' is not one of {allowed}"):
+            TeacherConfig(env_overrides={key: "sideways"}).env_config()
+    assert TeacherConfig(env_overrides={"reference.grasp_approach": "preshape"}).env_config().reference.grasp_approach \
+        == "preshape"
     paper_names = TeacherConfig(env_overrides={"reward.w_1": 0.25, "reward.w_4": 2}).env_config().reward.scales
     assert (paper_names.appro, paper_names.lift, paper_names.track) == (0.25, 1.0, 2.0)
     with pytest.raises(ValueError, match="algo"):

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass, field, fields, replace
-from typing import Any, Literal
+from typing import Any, Literal, get_args, get_origin, get_type_hints
 
 from bidexhd.errors import ArgumentError
 from bidexhd.sim.metrics import DEFAULT_THRESHOLDS
@@ -189,6 +189,16 @@ def apply_overrides(config: EnvConfig, overrides: Mapping[str, Any]) -> EnvConfi
         if current is None and "int" in str(declared):
             current = 0  # an unset optional count: coerce like an int
         scalar = isinstance(current, int | float | str) and not isinstance(current, bool)
-        setattr(target, name, type(current)(value) if scalar else value)
+        value = type(current)(value) if scalar else value
+        choices = _literal_choices(type(target), name)
+        if choices and value not in choices:
+            raise ValueError(f"env override '{key}': {value!r} is not one of {', '.join(map(repr, choices))}")
+        setattr(target, name, value)
     config.__post_init__()
     return config
+
+
+def _literal_choices(cls: type, name: str) -> tuple:
+    """The values a `Literal[...]` field of `cls` allows; () for any other field."""
+    hint = get_type_hints(cls)[name]
+    return get_args(hint) if get_origin(hint) is Literal else ()
