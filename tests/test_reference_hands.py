@@ -200,6 +200,28 @@ def test_the_preshaped_approach_backs_off_opens_moves_straight_in_and_closes_on_
         np.testing.assert_allclose(track, human_track, atol=1e-6)
 
 
+def test_the_grip_squeezes_once_by_grip_squeeze_and_the_tracked_fingers_keep_it():
+    """The squeeze ramps over `grip_steps` to `grip_squeeze` past the grasp's fingers (a cumulative ramp once summed to
+    ~4.5 × it), and the carry and the tracked segment keep that same squeeze, so the fingers do not open at the
+    stage switch."""
+    task = taskset().tasks[0]
+    scene = build_scenes(taskset(), None, [task])[0]
+    config = rh.ReferenceConfig()
+    retargeter = rh.Retargeter(scene, config.retarget)
+    joints = retargeter.retarget(task).joints
+    solver = rh._WristSolver(scene, retargeter)
+    squeeze = np.zeros(leap.SIDE_DOF)
+    squeeze[rh.FLEXION] = config.grip_squeeze
+    for side in leap.SIDES:
+        stage1, (_, grasp_end), track = rh._side_reference(scene, task, side, joints[side], solver, 1, squeeze,
+                                                           config, rh.GraspAdjust())
+        closed = stage1[grasp_end - 1 - config.grip_steps]
+        np.testing.assert_allclose(stage1[grasp_end - 1] - closed, squeeze, atol=1e-12)
+        np.testing.assert_allclose(stage1[-1, leap.WRIST_DOF:], stage1[grasp_end - 1, leap.WRIST_DOF:], atol=1e-12)
+        np.testing.assert_allclose(track[0, leap.WRIST_DOF:] - joints[side][task.reference, leap.WRIST_DOF:],
+                                   squeeze[leap.WRIST_DOF:], atol=1e-12)
+
+
 def test_a_reference_that_cannot_be_built_is_flagged_with_empty_arrays(monkeypatch):
     task = taskset().tasks[0]
     scene = build_scenes(taskset(), None, [task])[0]

@@ -12,8 +12,8 @@ stage machine and index rule (zero residual: stage 1's rows by episode step, the
 within ε_succ of x̂_0 for u steps, then the tracked rows by steps since the switch), all candidates side by side.
 Its cost per side is the mean distance of that side's object from where the episode wants it (its start pose, the
 carry's path, then the demonstration at the tracking clock), plus ε_succ for every step that stage 1 overruns its
-reference by more than `hold_steps`. Candidate 0 is the human's grasp itself, so the chosen grasp is never worse
-than it by this cost. Later rounds sample around the best. The two sides are scored on their own objects and
+reference by more than `hold_steps`. Candidate 0 is the starting grasp (the human's, or its turn clear of the
+table: `ReferenceConfig.clear_table`), so the chosen grasp is never worse than it by this cost. Later rounds sample around the best. The two sides are scored on their own objects and
 chosen independently (the shared stage clock couples them only through the switch).
 """
 
@@ -147,11 +147,13 @@ def replay_costs(scene: Scene, references: list[tuple[np.ndarray, np.ndarray]], 
 
 
 def search_grasps(scene: Scene, build: Builder, paths: EpisodePaths, config: GraspSearchConfig,
-                  towards: dict[str, np.ndarray] | None = None) -> tuple[dict[str, GraspAdjust], dict]:
-    """The best adjust per side and a summary (the human grasp's cost and the chosen one's, per side). `towards`:
-    per side the unit vector, in the human palm's frame, to its object's centre (used with `config.reach`)."""
+                  towards: dict[str, np.ndarray] | None = None,
+                  start: dict[str, GraspAdjust] | None = None) -> tuple[dict[str, GraspAdjust], dict]:
+    """The best adjust per side and a summary (the starting grasp's cost, "human_cost_m", and the chosen one's, per
+    side). `towards`: per side the unit vector, in the human palm's frame, to its object's centre (used with
+    `config.reach`). `start`: the grasp the search starts from (default: the placed human grasp itself)."""
     rng = np.random.default_rng(config.seed)
-    best = {s: GraspAdjust() for s in leap.SIDES}
+    best = dict(start) if start else {s: GraspAdjust() for s in leap.SIDES}
     best_cost = {s: np.inf for s in leap.SIDES}
     human_cost = {}
     for round_index in range(config.rounds):

@@ -41,12 +41,13 @@ from bidexhd.sim.retarget import RetargetConfig, Retargeter, floating_wrist
 from bidexhd.sim.scene import Scene
 from bidexhd.sim.servo_lead import commanded, servo_lags
 from bidexhd.sim.stages import tracking_frequency
+from bidexhd.sim.table_clearance import TableClearance, clearing_offset, tilts
 from bidexhd.sim.wrist_chart import choose_chart, hinge_rotation, identity_charts, with_charts
 from bidexhd.tasks.taskset import Task, TaskSet
 from bidexhd.utils.cache import atomic_savez, cache_dir, digest
 from bidexhd.utils.rotations import matrix_to_quat, quat_distance, quat_to_matrix
 
-VERSION = 5  # 4: wrist charts and servo lead; 5: the pre-shaped grasp approach (`LATER_OPTIONS`)
+VERSION = 5  # 5: the squeeze ramps once to grip_squeeze (before: its steps summed, ~4.5 × grip_squeeze in stage 1)
 SIDE_JOINTS = leap.SIDE_DOF
 # Flexion joints of the LEAP hand (positive = closing); the abduction ("rot") joints are not squeezed.
 FLEXION = np.array([j for j, name in enumerate(leap.HAND_JOINTS) if not name.endswith("_rot")
@@ -111,6 +112,13 @@ class ReferenceConfig:
     """Duration of the straight move from the pre-grasp onto the grasp (fingers still open)."""
     close_seconds: float = 0.4
     """Duration of the fingers' closing from the pre-shape onto the grasp's fingers (minimum jerk)."""
+    clear_table: bool = False
+    """Turn each placed grasp about its object's centre until the hand clears the table (sim/table_clearance.py):
+    most placed grasps put a hand geom into the table top. The grasp search, when on, starts from the turned grasp."""
+    table_margin: float = 0.005
+    """m: the clearance every hand geom keeps above the table at the grasp (closed, and pre-shaped if so)."""
+    max_tilt: float = 1.5708
+    """rad: the largest turn tried (6 tilt angles up to it, about 12 horizontal axes each)."""
 
 
 @dataclass
@@ -301,11 +309,7 @@ def _side_reference(scene: Scene, task: Task, side: str, joints: np.ndarray, sol
 
     preshape = config.grasp_approach == "preshape"
     if preshape:
-        low = scene.sides[side].ctrl_range[leap.WRIST_DOF:, 0]
-        hand = joints[g, leap.WRIST_DOF:]
-        opening = np.zeros(leap.HAND_DOF)
-        opening[FLEXION - leap.WRIST_DOF] = config.preshape_opening
-        open_hand = np.maximum(hand - opening, np.minimum(low, hand))
+        open_hand = _preshaped(scene, side, joints[g, leap.WRIST_DOF:], config)
         first, first_hand = _pregrasp(task, side, start, placed[g], config.preshape_standoff), open_hand
     else:
         first, first_hand = placed[0], joints[0, leap.WRIST_DOF:]
@@ -328,7 +332,8 @@ def _side_reference(scene: Scene, task: Task, side: str, joints: np.ndarray, sol
         grasp_frames = _resample(np.stack(placed), f)
         poses = [_pose(p[:3, 3], Rotation.from_matrix(p[:3, :3]).as_matrix()) for p in grasp_frames]  # orthonormal
         add_poses(poses, _resample(joints[: g + 1, leap.WRIST_DOF:], f))
-    rows.extend(rows[-1] + r * squeeze for r in _min_jerk(config.grip_steps)[:, None])
+    closed = rows[-1]
+    rows.extend(closed + r * squeeze for r in _min_jerk(config.grip_steps)[:, None])
     grasp_end = len(rows)
     carried = _pose_path(start, _object_pose(task, side, g), config.carry_speed, config.carry_turn_speed, dt)
     add_poses([c @ relative[-1] for c in carried], [rows[-1][leap.WRIST_DOF:]] * len(carried))
@@ -356,6 +361,7 @@ def build_reference(scene: Scene, task: Task, config: ReferenceConfig | None = N
     solver = wrist_solver(scene, task, joints, retargeter, f, config)
     scene = solver.scene  # the grasp search replays on the charted physics
     human = {s: GraspAdjust() for s in leap.SIDES}
+    start, table = _table_cleared(scene, task, joints, solver, config) if config.clear_table else (human, {})
 
     def build(adjusts: dict[str, GraspAdjust]) -> ReferenceHands:
         return _assemble(scene, task, joints, solver, f, config, adjusts)
@@ -371,20 +377,28 @@ def build_reference(scene: Scene, task: Task, config: ReferenceConfig | None = N
                            reference.palm_error)
         return reference
 
-    if not config.grasp_search.enabled:
-        return checked(human)
-    lags, dt = servo_lags(scene), scene.config.control_dt
+    grasp = {"table": table} if table else {}
+    choices = [("the grasp turned clear of the table", start)] if config.clear_table else []
+    if config.grasp_search.enabled:
+        lags, dt = servo_lags(scene), scene.config.control_dt
 
-    def commands(adjusts: dict[str, GraspAdjust]) -> tuple[np.ndarray, np.ndarray]:
-        return tuple(commanded(rows, lags, dt, config.servo_lead) for rows in _rows(build(adjusts)))
+        def commands(adjusts: dict[str, GraspAdjust]) -> tuple[np.ndarray, np.ndarray]:
+            return tuple(commanded(rows, lags, dt, config.servo_lead) for rows in _rows(build(adjusts)))
 
-    towards = _towards_objects(task, joints, solver) if config.grasp_search.reach > 0 else None
-    adjusts, grasp = search_grasps(scene, commands, episode_paths(scene, task, config), config.grasp_search, towards)
-    reference = checked(adjusts)
-    if not reference.valid:  # the offset palms may leave the wrist's reach: keep the human grasp if it passes
-        fallback = checked(human)
+        towards = _towards_objects(task, joints, solver) if config.grasp_search.reach > 0 else None
+        searched, summary = search_grasps(scene, commands, episode_paths(scene, task, config), config.grasp_search,
+                                          towards, start=start)
+        grasp.update(summary)
+        choices.insert(0, ("the searched grasp", searched))
+    choices.append(("the human grasp", human))
+    # the offset palms may leave the wrist's reach: fall back to the next choice whose reference passes its checks
+    reference = checked(choices[0][1])
+    for name, adjusts in choices[1:]:
+        if reference.valid:
+            break
+        fallback = checked(adjusts)
         if fallback.valid:
-            grasp = {**grasp, "fallback": f"the searched grasp failed the check ({reference.reason}): human grasp kept"}
+            grasp["fallback"] = f"{choices[0][0]} failed the check ({reference.reason}): {name} kept"
             reference = fallback
     reference.grasp = grasp
     return reference
@@ -412,6 +426,34 @@ def _episode_charts(scene: Scene, task: Task, joints: dict[str, np.ndarray], sol
         charts.append(choose_chart(solver.hinge_rotations(side, np.concatenate([stage1, track])),
                                    config.chart_keep_margin))
     return np.stack(charts)
+
+
+def _preshaped(scene: Scene, side: str, hand: np.ndarray, config: ReferenceConfig) -> np.ndarray:
+    """The grasp's 16 finger joints with the flexion joints opened by `preshape_opening`, within their range."""
+    low = scene.sides[side].ctrl_range[leap.WRIST_DOF:, 0]
+    opening = np.zeros(leap.HAND_DOF)
+    opening[FLEXION - leap.WRIST_DOF] = config.preshape_opening
+    return np.maximum(hand - opening, np.minimum(low, hand))
+
+
+def _table_cleared(scene: Scene, task: Task, joints: dict[str, np.ndarray], solver: _WristSolver,
+                   config: ReferenceConfig) -> tuple[dict[str, GraspAdjust], dict]:
+    """Per side, the palm offset that turns the placed grasp clear of the table (sim/table_clearance.py), and a
+    summary per side."""
+    g, rotations = task.reference, tilts(6, config.max_tilt, 12)
+    adjusts, summary = {}, {}
+    for side in leap.SIDES:
+        start, hand = _start_pose(scene, side), joints[side][g, leap.WRIST_DOF:].copy()
+        hand[FLEXION - leap.WRIST_DOF] += config.grip_squeeze
+        hands = [hand] + ([_preshaped(scene, side, hand, config)] if config.grasp_approach == "preshape" else [])
+        palm = start @ np.linalg.inv(_object_pose(task, side, g)) @ solver.retargeted_palm(side, joints[side][g])
+        centre = (start @ np.append(task.centres[f"{leap.HANDED_OBJECT[side]}_geometric_centre"], 1.0))[:3]
+        previous = joints[side][g, : leap.WRIST_DOF]
+        offset, summary[side] = clearing_offset(TableClearance(solver.scene, side),
+                                                lambda pose, s=side: solver.solve(s, pose, previous), palm, hands,
+                                                centre, config.table_margin, rotations)
+        adjusts[side] = GraspAdjust(offset)
+    return adjusts, summary
 
 
 def _pregrasp(task: Task, side: str, start: np.ndarray, grasp: np.ndarray, standoff: float) -> np.ndarray:
@@ -519,21 +561,9 @@ def _failed(task: Task, embodiment: str, reason: str, palm_error: dict | None = 
     return ReferenceHands(task.task_id, embodiment, empty, empty.copy(), {}, False, reason, palm_error or {})
 
 
-LATER_OPTIONS = {"wrist_chart": False, "chart_keep_margin": 0.6, "servo_lead": 0.0, "grasp_approach": "human",
-                 "preshape_standoff": 0.05, "preshape_opening": 0.5, "insert_seconds": 0.5, "close_seconds": 0.4}
-"""Options since version 4 with the values that build exactly version 3's references (and `grasp_search.reach` 0):
-at those values the key is version 3's, so the references built before they existed (≈50 CPU-s each with the
-grasp search) stay valid."""
-
-
 def cache_key(taskset: TaskSet, task: Task, scene: Scene, config: ReferenceConfig) -> str:
     assets = [taskset.assets[m] for m in (task.tool_mesh, task.object_mesh)]
-    options, version = asdict(config), VERSION
-    search = options["grasp_search"]
-    if all(options[k] == v for k, v in LATER_OPTIONS.items()) and search["reach"] == 0.0:
-        options = {k: v for k, v in options.items() if k not in LATER_OPTIONS}
-        options["grasp_search"], version = {k: v for k, v in search.items() if k != "reach"}, 3
-    return digest(version, task.task_id, task.reference, task.end, task.fps,
+    return digest(VERSION, task.task_id, task.reference, task.end, task.fps,
                   *(task.trajectory[k] for k in sorted(task.trajectory)), asdict(scene.config), options,
                   *(piece for a in assets for piece in a.convex_pieces), scene.initial_qpos)
 

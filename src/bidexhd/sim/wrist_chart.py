@@ -17,6 +17,7 @@ is kept wherever it already keeps `keep_margin` from the lock, so tasks far from
 from __future__ import annotations
 
 import copy
+import warnings
 
 import mujoco
 import numpy as np
@@ -54,7 +55,9 @@ def choose_chart(rotations: np.ndarray, keep_margin: float, candidates: int = CA
 
 def hinge_angles(rotation: np.ndarray, chart: np.ndarray) -> np.ndarray:
     """(2, 3): both Euler solutions (a, b, c) of a hinge rotation (3, 3) on a chart, the second wrapped to ±π."""
-    a, b, c = Rotation.from_matrix(chart.T @ rotation @ chart).as_euler("XYZ")
+    with warnings.catch_warnings():  # at the lock any split of the outer turn is exact: scipy's choice is one
+        warnings.filterwarnings("ignore", "Gimbal lock detected", UserWarning)
+        a, b, c = Rotation.from_matrix(chart.T @ rotation @ chart).as_euler("XYZ")
     wrap = lambda x: (x + np.pi) % (2 * np.pi) - np.pi  # noqa: E731
     return np.array([[a, b, c], [wrap(a + np.pi), wrap(np.pi - b), wrap(c + np.pi)]])
 
