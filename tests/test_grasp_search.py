@@ -130,7 +130,8 @@ def test_a_searched_grasp_out_of_the_wrists_reach_falls_back_to_the_human_grasp(
     far = np.eye(4)
     far[:3, 3] = 2.0  # 3.5 m from the human palm: no wrist reaches it, so its palms miss every target
     summary = {s: {"human_cost_m": 0.1, "cost_m": 0.05} for s in leap.SIDES}
-    monkeypatch.setattr(rh, "search_grasps", lambda *args, **kwargs: ({s: GraspAdjust(offset=far) for s in leap.SIDES}, summary))
+    monkeypatch.setattr(rh, "search_grasps",
+                        lambda *args, **kwargs: ({s: GraspAdjust(offset=far) for s in leap.SIDES}, summary))
     config = rh.ReferenceConfig(grasp_search=SMALL)
     kept = rh.build_reference(scene, task, config)
     human = rh.build_reference(scene, task, rh.ReferenceConfig())

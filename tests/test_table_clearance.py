@@ -1,4 +1,5 @@
-"""Grasps turned clear of the table (sim/table_clearance.py) on real GRAB knife tasks, whose placed grasps go into it."""
+"""Grasps turned clear of the table (sim/table_clearance.py) on real GRAB knife tasks, whose placed grasps go into
+it."""
 
 from __future__ import annotations
 
@@ -55,7 +56,7 @@ def test_the_turned_grasp_clears_the_table_where_the_human_grasp_goes_into_it():
     for s, side in enumerate(leap.SIDES):
         clearance = TableClearance(scene, side)
 
-        def lowest(rows, end):
+        def lowest(rows, end, clearance=clearance):
             return min(clearance.clearance(r[: leap.WRIST_DOF], r[leap.WRIST_DOF:]) for r in rows[end - 5 : end])
 
         for adjust, reference, expected in ((GraspAdjust(), human, "table_clearance_m"),

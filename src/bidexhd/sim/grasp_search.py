@@ -13,8 +13,9 @@ within ε_succ of x̂_0 for u steps, then the tracked rows by steps since the sw
 Its cost per side is the mean distance of that side's object from where the episode wants it (its start pose, the
 carry's path, then the demonstration at the tracking clock), plus ε_succ for every step that stage 1 overruns its
 reference by more than `hold_steps`. Candidate 0 is the starting grasp (the human's, or its turn clear of the
-table: `ReferenceConfig.clear_table`), so the chosen grasp is never worse than it by this cost. Later rounds sample around the best. The two sides are scored on their own objects and
-chosen independently (the shared stage clock couples them only through the switch).
+table: `ReferenceConfig.clear_table`), so the chosen grasp is never worse than it by this cost. Later rounds sample
+around the best. The two sides are scored on their own objects and chosen independently (the shared stage clock
+couples them only through the switch).
 """
 
 from __future__ import annotations

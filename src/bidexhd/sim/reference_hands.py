@@ -449,9 +449,9 @@ def _table_cleared(scene: Scene, task: Task, joints: dict[str, np.ndarray], solv
         palm = start @ np.linalg.inv(_object_pose(task, side, g)) @ solver.retargeted_palm(side, joints[side][g])
         centre = (start @ np.append(task.centres[f"{leap.HANDED_OBJECT[side]}_geometric_centre"], 1.0))[:3]
         previous = joints[side][g, : leap.WRIST_DOF]
-        offset, summary[side] = clearing_offset(TableClearance(solver.scene, side),
-                                                lambda pose, s=side: solver.solve(s, pose, previous), palm, hands,
-                                                centre, config.table_margin, rotations)
+        offset, summary[side] = clearing_offset(
+            TableClearance(solver.scene, side), lambda pose, s=side, q=previous: solver.solve(s, pose, q), palm, hands,
+            centre, config.table_margin, rotations)
         adjusts[side] = GraspAdjust(offset)
     return adjusts, summary
 
@@ -564,7 +564,7 @@ def _failed(task: Task, embodiment: str, reason: str, palm_error: dict | None = 
 def cache_key(taskset: TaskSet, task: Task, scene: Scene, config: ReferenceConfig) -> str:
     assets = [taskset.assets[m] for m in (task.tool_mesh, task.object_mesh)]
     return digest(VERSION, task.task_id, task.reference, task.end, task.fps,
-                  *(task.trajectory[k] for k in sorted(task.trajectory)), asdict(scene.config), options,
+                  *(task.trajectory[k] for k in sorted(task.trajectory)), asdict(scene.config), asdict(config),
                   *(piece for a in assets for piece in a.convex_pieces), scene.initial_qpos)
 
 
