@@ -3,7 +3,7 @@
 The reference (`reference_hands.py`) takes the human's palm pose relative to the object at the reference frame g and
 places it on the object's simulated start pose S. Where the human had turned the object by frame g (a knife lifted
 and tilted, a cup raised to the mouth), or where the object rests lower than in the human's room, that placed palm
-lies under the table top: on the default suite 27 of 36 Train tasks put a hand geom 0.3–12.7 cm into the table at
+lies under the table top: on the default suite 29 of 36 Train tasks put a hand geom 0.3–12.7 cm into the table at
 the grasp (BENCHMARKS.md, session 14). The servos then press the hand against the table and the fingers never
 reach the object.
 
