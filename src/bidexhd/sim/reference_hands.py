@@ -15,6 +15,10 @@ around the object's simulated start pose S, per side:
 4. **track**: the retargeted joints of the tracked segment, at the tracking clock (f control steps per demo frame,
    linearly interpolated), fingers still squeezed.
 
+With `grasp_approach="preshape"` steps 1–2 instead end the approach at a pre-grasp (the grasp at frame g backed off
+from the object, fingers opened), move straight onto the grasp and close every finger at once; `clear_table` first
+turns the placed grasp about the object's centre until the hand clears the table (sim/table_clearance.py).
+
 Stage 1 plays 1–3, stage 2 plays 4 from the stage switch. Everything is at the control rate and smoothed: a
 zero-phase Gaussian, then a limiter that bounds each joint's change per control step and the change of that
 change (no frame-to-frame jumps; the floating wrist's Euler branch switches become bounded turns). A task whose
