@@ -20,9 +20,11 @@ REWARD_TERMS = sorted(TERM_KEYS)
 
 @functools.cache
 def replay_recording() -> Recording:
-    """The open-loop replay of the first Train task: it reaches stage 2 on this task (r1@0.1 = 1)."""
+    """The open-loop replay of the first Train task with the pre-shaped grasp approach: it reaches stage 2 on this
+    task (r1@0.1 = 1; the human approach's replay tips the cup over)."""
     taskset = TaskSet.load(tiny_taskset_file())
-    return record_rollout(baseline_policy("replay"), tiny_taskset_file(), taskset.select(split="train")[0].task_id)
+    policy = baseline_policy("replay", overrides={"reference.grasp_approach": "preshape"})
+    return record_rollout(policy, tiny_taskset_file(), taskset.select(split="train")[0].task_id)
 
 
 def test_a_recording_holds_every_step_of_the_episode(tmp_path):
@@ -102,3 +104,18 @@ def test_cli_records_and_renders(tmp_path, capsys):
     assert main(["rollout", "--baseline", "hold", "--taskset", str(tiny_taskset_file()), "--task", "nope",
                  "--out", str(out)]) == 2
     assert "no task 'nope'" in capsys.readouterr().err
+
+
+def test_cli_baseline_env_overrides_reach_the_rollout(tmp_path, capsys):
+    task_id = TaskSet.load(tiny_taskset_file()).select(split="train")[0].task_id
+    common = ["rollout", "--baseline", "replay", "--taskset", str(tiny_taskset_file()), "--task", task_id,
+              "--max-steps", "40"]
+    assert main([*common, "--out", str(tmp_path / "human.npz")]) == 0
+    assert main([*common, "--env", "reference.grasp_approach=preshape", "--out", str(tmp_path / "pre.npz")]) == 0
+    human, pre = (Recording.load(tmp_path / f"{n}.npz").arrays["qpos"] for n in ("human", "pre"))
+    assert np.abs(human[:, -1] - pre[:, -1]).max() > 0.01  # another approach: the hands are elsewhere by step 40
+    assert main([*common, "--env", "reference.grasp_approach=sideways", "--out", str(tmp_path / "x.npz")]) == 2
+    assert "'sideways' is not one of 'human', 'preshape'" in capsys.readouterr().err
+    assert main(["rollout", "--checkpoint", str(tmp_path), "--env", "episode_length=9", "--task", task_id,
+                 "--out", str(tmp_path / "x.npz")]) == 2
+    assert "--env applies to --baseline only" in capsys.readouterr().err

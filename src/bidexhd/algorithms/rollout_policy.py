@@ -7,14 +7,14 @@ code.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from bidexhd.algorithms.evaluate import Policy
 from bidexhd.sim.env import BimanualEnv
-from bidexhd.sim.env_config import EnvConfig, without_training_aids
+from bidexhd.sim.env_config import EnvConfig, apply_overrides, without_training_aids
 
 
 @dataclass(frozen=True)
@@ -31,10 +31,12 @@ class RolloutPolicy:
     """Builds the policy for an env of `env_config`."""
 
 
-def baseline_policy(baseline: str, seed: int = 0) -> RolloutPolicy:
+def baseline_policy(baseline: str, seed: int = 0, overrides: Mapping[str, Any] | None = None) -> RolloutPolicy:
+    """`overrides`: EnvConfig fields to set, dotted for nested ones (e.g. {"reference.grasp_approach": "preshape"}),
+    as `bidexhd evaluate --baseline --env` sets them."""
     from bidexhd.algorithms.evaluate_baseline import baseline_env_config, zero_actions
 
-    config = baseline_env_config(baseline, seed)
+    config = apply_overrides(baseline_env_config(baseline, seed), overrides or {})
 
     def make(env: BimanualEnv) -> Policy:
         zeros = zero_actions(env)

@@ -17,6 +17,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--task", required=True, help="task id as printed by `bidexhd tasks list`")
     parser.add_argument("--episodes", type=int, default=1, help="episodes, each from its own reset noise")
     parser.add_argument("--max-steps", type=int, help="stop after this many control steps (default: the time-out)")
+    parser.add_argument("--env", action="append", default=[], metavar="KEY=VALUE",
+                        help="with --baseline: EnvConfig override, dotted for nested fields (e.g. "
+                             "reference.grasp_approach=preshape); repeatable. A checkpoint runs in its own "
+                             "training config")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", required=True, help="recording file (.npz)")
     parser.set_defaults(handler=rollout_command)
@@ -25,8 +29,11 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def rollout_command(args: argparse.Namespace) -> int:
     from bidexhd.algorithms.rollout import record_rollout
     from bidexhd.algorithms.rollout_policy import baseline_policy, checkpoint_policy
+    from bidexhd.utils.overrides import parse_overrides
 
-    policy = (baseline_policy(args.baseline, args.seed) if args.baseline
+    if args.env and not args.baseline:
+        raise ValueError("--env applies to --baseline only: a checkpoint is rolled out in its training env config")
+    policy = (baseline_policy(args.baseline, args.seed, parse_overrides(args.env)) if args.baseline
               else checkpoint_policy(args.checkpoint, args.seed))
     taskset = args.taskset or policy.taskset
     if not taskset:
