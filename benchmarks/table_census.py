@@ -40,7 +40,7 @@ def main() -> None:
             wrist = solver.solve(side, placed, joints[side][g, : leap.WRIST_DOF])
             clearance[side] = TableClearance(scene, side).clearance(wrist, joints[side][g, leap.WRIST_DOF:])
         rows.append({"task_id": task.task_id, "group": str(task.group), "clearance_m": clearance})
-        print(f"{task.task_id:45s} {str(task.group):32s} "
+        print(f"{task.task_id:45s} {task.group!s:32s} "
               + "  ".join(f"{s} {100 * c:6.1f} cm" for s, c in clearance.items()), flush=True)
     inside = [min(r["clearance_m"].values()) for r in rows if min(r["clearance_m"].values()) < 0]
     print(f"{len(inside)} of {len(rows)} tasks put a hand into the table"
