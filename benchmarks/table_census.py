@@ -11,8 +11,6 @@ from __future__ import annotations
 import argparse
 import json
 
-import numpy as np
-
 from bidexhd.sim import leap_constants as leap
 from bidexhd.sim import reference_hands as rh
 from bidexhd.sim.retarget import Retargeter
@@ -35,8 +33,7 @@ def main() -> None:
         joints = retargeter.retarget(task).joints
         solver, g, clearance = rh._WristSolver(scene, retargeter), task.reference, {}
         for side in leap.SIDES:
-            placed = (rh._start_pose(scene, side) @ np.linalg.inv(rh._object_pose(task, side, g))
-                      @ solver.retargeted_palm(side, joints[side][g]))
+            placed = rh.placed_palm(scene, task, side, joints[side], solver)
             wrist = solver.solve(side, placed, joints[side][g, : leap.WRIST_DOF])
             clearance[side] = TableClearance(scene, side).clearance(wrist, joints[side][g, leap.WRIST_DOF:])
         rows.append({"task_id": task.task_id, "group": str(task.group), "clearance_m": clearance})

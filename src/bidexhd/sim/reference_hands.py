@@ -432,6 +432,19 @@ def _episode_charts(scene: Scene, task: Task, joints: dict[str, np.ndarray], sol
     return np.stack(charts)
 
 
+def placed_palm(scene: Scene, task: Task, side: str, joints: np.ndarray, solver: _WristSolver) -> np.ndarray:
+    """The human's palm relative to the object at the reference frame g, put on the object's simulated start pose
+    (the placed grasp, before any adjust); `joints`: the side's retargeted joints."""
+    g = task.reference
+    relative = np.linalg.inv(_object_pose(task, side, g)) @ solver.retargeted_palm(side, joints[g])
+    return _start_pose(scene, side) @ relative
+
+
+def _centre(task: Task, side: str, object_pose: np.ndarray) -> np.ndarray:
+    """(3,): the world position of a side's object's geometric centre with the object at `object_pose`."""
+    return (object_pose @ np.append(task.centres[f"{leap.HANDED_OBJECT[side]}_geometric_centre"], 1.0))[:3]
+
+
 def _preshaped(scene: Scene, side: str, hand: np.ndarray, config: ReferenceConfig) -> np.ndarray:
     """The grasp's 16 finger joints with the flexion joints opened by `preshape_opening`, within their range."""
     low = scene.sides[side].ctrl_range[leap.WRIST_DOF:, 0]
@@ -447,23 +460,22 @@ def _table_cleared(scene: Scene, task: Task, joints: dict[str, np.ndarray], solv
     g, rotations = task.reference, tilts(6, config.max_tilt, 12)
     adjusts, summary = {}, {}
     for side in leap.SIDES:
-        start, hand = _start_pose(scene, side), joints[side][g, leap.WRIST_DOF:].copy()
-        hand[FLEXION - leap.WRIST_DOF] += config.grip_squeeze
-        hands = [hand] + ([_preshaped(scene, side, hand, config)] if config.grasp_approach == "preshape" else [])
-        palm = start @ np.linalg.inv(_object_pose(task, side, g)) @ solver.retargeted_palm(side, joints[side][g])
-        centre = (start @ np.append(task.centres[f"{leap.HANDED_OBJECT[side]}_geometric_centre"], 1.0))[:3]
+        grasp = joints[side][g, leap.WRIST_DOF:]
+        squeezed = grasp.copy()
+        squeezed[FLEXION - leap.WRIST_DOF] += config.grip_squeeze
+        hands = [squeezed] + ([_preshaped(scene, side, grasp, config)] if config.grasp_approach == "preshape" else [])
         previous = joints[side][g, : leap.WRIST_DOF]
         offset, summary[side] = clearing_offset(
-            TableClearance(solver.scene, side), lambda pose, s=side, q=previous: solver.solve(s, pose, q), palm, hands,
-            centre, config.table_margin, rotations)
+            TableClearance(solver.scene, side), lambda pose, s=side, q=previous: solver.solve(s, pose, q),
+            placed_palm(scene, task, side, joints[side], solver), hands, _centre(task, side, _start_pose(scene, side)),
+            config.table_margin, rotations)
         adjusts[side] = GraspAdjust(offset)
     return adjusts, summary
 
 
 def _pregrasp(task: Task, side: str, start: np.ndarray, grasp: np.ndarray, standoff: float) -> np.ndarray:
     """The grasp's palm pose moved `standoff` back along the line from the object's centre (object at `start`)."""
-    centre = start @ np.append(task.centres[f"{leap.HANDED_OBJECT[side]}_geometric_centre"], 1.0)
-    away = grasp[:3, 3] - centre[:3]
+    away = grasp[:3, 3] - _centre(task, side, start)
     out = grasp.copy()
     out[:3, 3] += standoff * away / max(np.linalg.norm(away), 1e-9)
     return out
@@ -474,9 +486,8 @@ def _towards_objects(task: Task, joints: dict[str, np.ndarray], solver: _WristSo
     out = {}
     for side in leap.SIDES:
         palm = solver.retargeted_palm(side, joints[side][task.reference])
-        centre = _object_pose(task, side, task.reference) @ np.append(
-            task.centres[f"{leap.HANDED_OBJECT[side]}_geometric_centre"], 1.0)
-        local = (np.linalg.inv(palm) @ centre)[:3]
+        centre = _centre(task, side, _object_pose(task, side, task.reference))
+        local = (np.linalg.inv(palm) @ np.append(centre, 1.0))[:3]
         out[side] = local / max(np.linalg.norm(local), 1e-9)
     return out
 
