@@ -21,7 +21,7 @@ import torch
 from bidexhd.cli.output import parse_group
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.env_config import EnvConfig, apply_overrides
-from bidexhd.sim.reference_hands import ReferenceConfig
+from bidexhd.sim.reference_config import ReferenceConfig
 from bidexhd.tasks.taskset import TaskSet
 from bidexhd.utils.overrides import parse_overrides
 

@@ -13,6 +13,7 @@ import json
 
 from bidexhd.sim import leap_constants as leap
 from bidexhd.sim import reference_hands as rh
+from bidexhd.sim import reference_poses as poses
 from bidexhd.sim.retarget import Retargeter
 from bidexhd.sim.scene import build_scenes
 from bidexhd.sim.table_clearance import TableClearance
@@ -31,9 +32,9 @@ def main() -> None:
         scene = build_scenes(taskset, tasks=[task])[0]
         retargeter = Retargeter(scene, rh.ReferenceConfig().retarget)
         joints = retargeter.retarget(task).joints
-        solver, g, clearance = rh._WristSolver(scene, retargeter), task.reference, {}
+        solver, g, clearance = poses.WristSolver(scene, retargeter), task.reference, {}
         for side in leap.SIDES:
-            placed = rh.placed_palm(scene, task, side, joints[side], solver)
+            placed = poses.placed_palm(scene, task, side, joints[side], solver)
             wrist = solver.solve(side, placed, joints[side][g, : leap.WRIST_DOF])
             clearance[side] = TableClearance(scene, side).clearance(wrist, joints[side][g, leap.WRIST_DOF:])
         rows.append({"task_id": task.task_id, "group": str(task.group), "clearance_m": clearance})

@@ -9,8 +9,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
+from bidexhd.sim import grasp_placement as placement
 from bidexhd.sim import leap_constants as leap
 from bidexhd.sim import reference_hands as rh
+from bidexhd.sim import reference_poses as poses
 from bidexhd.sim.grasp_search import EpisodePaths, GraspAdjust, GraspSearchConfig, replay_costs, search_grasps
 from bidexhd.sim.scene import build_scenes
 from bidexhd.tasks.taskset import TaskSet
@@ -163,10 +165,10 @@ def test_the_direction_to_the_object_points_at_its_centre():
     scene, task = scene_and_task()
     solver, _ = _builder(rh.ReferenceConfig())
     joints = rh.Retargeter(scene, rh.ReferenceConfig().retarget).retarget(task).joints
-    towards = rh._towards_objects(task, joints, solver)
+    towards = placement.towards_objects(task, joints, solver)
     for side in leap.SIDES:
         palm = solver.retargeted_palm(side, joints[side][task.reference])
         key = leap.HANDED_OBJECT[side]
-        centre = rh._object_pose(task, side, task.reference) @ np.append(task.centres[f"{key}_geometric_centre"], 1)
+        centre = poses.object_pose(task, side, task.reference) @ np.append(task.centres[f"{key}_geometric_centre"], 1)
         direction = centre[:3] - palm[:3, 3]
         np.testing.assert_allclose(palm[:3, :3] @ towards[side], direction / np.linalg.norm(direction), atol=1e-9)

@@ -14,6 +14,8 @@ import torch
 
 from bidexhd.sim import leap_constants as leap
 from bidexhd.sim import reference_hands as rh
+from bidexhd.sim import reference_poses as poses
+from bidexhd.sim import reference_smoothing as smoothing
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.env_config import EnvConfig
 from bidexhd.sim.scene import build_scenes
@@ -64,7 +66,7 @@ def test_per_step_joint_changes_are_bounded_and_the_reference_is_whole():
     config, ref = rh.ReferenceConfig(), reference(0)
     whole = np.concatenate([ref.stage1, ref.track])
     assert np.isfinite(whole).all()
-    velocity, acceleration = rh._bounds(config, "floating")
+    velocity, acceleration = smoothing.rate_bounds(config, "floating")
     steps = np.diff(whole, axis=0)
     assert (np.abs(steps) <= velocity + 1e-9).all()
     assert (np.abs(np.diff(steps, axis=0)) <= 2 * acceleration + 1e-9).all()  # ×2: a joint-range clip may stop it
@@ -91,7 +93,7 @@ def test_the_raw_retargeting_jumps_where_the_reference_does_not():
 
 def test_rate_limiter_follows_and_never_overshoots_a_step():
     target = np.concatenate([np.zeros(5), np.ones(60)])[:, None]
-    out = rh.limit_rates(target, np.array([0.1]), np.array([0.02]))
+    out = smoothing.limit_rates(target, np.array([0.1]), np.array([0.02]))
     assert out.max() <= 1.0 + 1e-9 and abs(out[-1, 0] - 1.0) < 1e-9
     assert np.abs(np.diff(out[:, 0])).max() <= 0.1 + 1e-12
 
@@ -172,15 +174,15 @@ def test_the_preshaped_approach_backs_off_opens_moves_straight_in_and_closes_on_
     config = rh.ReferenceConfig(grasp_approach="preshape")
     retargeter = rh.Retargeter(scene, config.retarget)
     joints = retargeter.retarget(task).joints
-    solver, squeeze, dt = rh._WristSolver(scene, retargeter), np.zeros(leap.SIDE_DOF), scene.config.control_dt
+    solver, squeeze, dt = poses.WristSolver(scene, retargeter), np.zeros(leap.SIDE_DOF), scene.config.control_dt
     flexion = rh.FLEXION - leap.WRIST_DOF
     for side in leap.SIDES:
         key = leap.HANDED_OBJECT[side]
-        start = rh._start_pose(scene, side)
+        start = poses.start_pose(scene, side)
         centre = (start @ np.append(task.centres[f"{key}_geometric_centre"], 1.0))[:3]
         args = (scene, task, side, joints[side], solver, 1, squeeze)
-        stage1, (approach_end, grasp_end), track = rh._side_reference(*args, config, rh.GraspAdjust())
-        human1, (_, human_grasp_end), human_track = rh._side_reference(*args, rh.ReferenceConfig(), rh.GraspAdjust())
+        stage1, (approach_end, grasp_end), track = rh.side_reference(*args, config, rh.GraspAdjust())
+        human1, (_, human_grasp_end), human_track = rh.side_reference(*args, rh.ReferenceConfig(), rh.GraspAdjust())
         palms = np.stack([solver.palm(side, row)[:3, 3] for row in stage1])
         grasp_palm = palms[grasp_end - 1]
         line = (grasp_palm - centre) / np.linalg.norm(grasp_palm - centre)
@@ -209,11 +211,11 @@ def test_the_grip_squeezes_once_by_grip_squeeze_and_the_tracked_fingers_keep_it(
     config = rh.ReferenceConfig()
     retargeter = rh.Retargeter(scene, config.retarget)
     joints = retargeter.retarget(task).joints
-    solver = rh._WristSolver(scene, retargeter)
+    solver = poses.WristSolver(scene, retargeter)
     squeeze = np.zeros(leap.SIDE_DOF)
     squeeze[rh.FLEXION] = config.grip_squeeze
     for side in leap.SIDES:
-        stage1, (_, grasp_end), track = rh._side_reference(scene, task, side, joints[side], solver, 1, squeeze,
+        stage1, (_, grasp_end), track = rh.side_reference(scene, task, side, joints[side], solver, 1, squeeze,
                                                            config, rh.GraspAdjust())
         closed = stage1[grasp_end - 1 - config.grip_steps]
         np.testing.assert_allclose(stage1[grasp_end - 1] - closed, squeeze, atol=1e-12)

@@ -8,8 +8,10 @@ import functools
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from bidexhd.sim import grasp_placement as placement
 from bidexhd.sim import leap_constants as leap
 from bidexhd.sim import reference_hands as rh
+from bidexhd.sim import reference_poses as poses
 from bidexhd.sim.grasp_search import GraspAdjust
 from bidexhd.sim.retarget import floating_wrist
 from bidexhd.sim.scene import PALM_DOWN, build_scenes
@@ -49,8 +51,8 @@ def test_the_turned_grasp_clears_the_table_where_the_human_grasp_goes_into_it():
     assert human.valid and cleared.valid and "fallback" not in cleared.grasp
     retargeter = rh.Retargeter(scene, CLEAR.retarget)
     joints = retargeter.retarget(task).joints
-    solver = rh._WristSolver(scene, retargeter)
-    adjusts, _ = rh._table_cleared(scene, task, joints, solver, CLEAR)
+    solver = poses.WristSolver(scene, retargeter)
+    adjusts, _ = placement.table_cleared(scene, task, joints, solver, CLEAR)
     squeeze = np.zeros(leap.SIDE_DOF)
     squeeze[rh.FLEXION] = CLEAR.grip_squeeze
     for s, side in enumerate(leap.SIDES):
@@ -61,7 +63,7 @@ def test_the_turned_grasp_clears_the_table_where_the_human_grasp_goes_into_it():
 
         for adjust, reference, expected in ((GraspAdjust(), human, "table_clearance_m"),
                                             (adjusts[side], cleared, "cleared_m")):
-            rows, (_, end), _ = rh._side_reference(scene, task, side, joints[side], solver, 1, squeeze, CLEAR, adjust)
+            rows, (_, end), _ = rh.side_reference(scene, task, side, joints[side], solver, 1, squeeze, CLEAR, adjust)
             np.testing.assert_allclose(clearance.clearance(rows[end - 1, :6], rows[end - 1, 6:]),
                                        reference.grasp.get("table", cleared.grasp["table"])[side][expected],
                                        atol=1e-3)
@@ -76,7 +78,7 @@ def test_the_offset_turns_a_palm_under_the_table_about_the_centre_until_the_hand
     its distance to c up to that lift, and the hand then clears the table by the margin."""
     scene, task = scene_and_task()
     for side in leap.SIDES:
-        start = rh._start_pose(scene, side)
+        start = poses.start_pose(scene, side)
         centre = (start @ np.append(task.centres[f"{leap.HANDED_OBJECT[side]}_geometric_centre"], 1.0))[:3]
         palm = np.eye(4)
         palm[:3, :3], palm[:3, 3] = PALM_DOWN, centre + np.array([0.0, 0.0, -0.08])  # a palm under the table
@@ -102,7 +104,7 @@ def test_a_turned_grasp_that_fails_its_palm_check_falls_back_to_the_human_grasp(
     def unreachable(*args, **kwargs):
         return {s: GraspAdjust(offset=far) for s in leap.SIDES}, {s: {"tilt_rad": 1.0} for s in leap.SIDES}
 
-    monkeypatch.setattr(rh, "_table_cleared", unreachable)
+    monkeypatch.setattr(rh, "table_cleared", unreachable)
     kept = rh.build_reference(scene, task, CLEAR)
     human, _ = references()
     assert kept.valid

@@ -9,7 +9,7 @@ from typing import Any, Literal, get_args, get_origin, get_type_hints
 from bidexhd.errors import ArgumentError
 from bidexhd.sim.metrics import DEFAULT_THRESHOLDS
 from bidexhd.sim.physics_assist import AssistConfig
-from bidexhd.sim.reference_hands import ReferenceConfig
+from bidexhd.sim.reference_config import ReferenceConfig
 from bidexhd.sim.reward import RewardConfig
 from bidexhd.sim.scene import SceneConfig
 from bidexhd.sim.stages import DEFAULT_U

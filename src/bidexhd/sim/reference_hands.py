@@ -25,104 +25,38 @@ change (no frame-to-frame jumps; the floating wrist's Euler branch switches beco
 reference cannot be built (retargeting failure, NaN, palms missing their targets in the tracked segment) is
 flagged with the reason and carries empty arrays, never NaN or a partial reference. Results are cached on disk by
 task content, scene and config, like the convex pieces.
+
+Settings: `reference_config.py`; palm poses and the wrist solver: `reference_poses.py`; where the hands grasp
+(pre-shape, table clearance): `grasp_placement.py`; smoothing: `reference_smoothing.py`.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import asdict, dataclass, field, replace
-from typing import Literal
+from dataclasses import asdict, dataclass, field
 
 import mujoco
 import numpy as np
-from scipy.ndimage import gaussian_filter1d
-from scipy.spatial.transform import Rotation, Slerp
+from scipy.spatial.transform import Rotation
 
 from bidexhd.sim import leap_constants as leap
-from bidexhd.sim.grasp_search import EpisodePaths, GraspAdjust, GraspSearchConfig, search_grasps
-from bidexhd.sim.retarget import RetargetConfig, Retargeter, floating_wrist
+from bidexhd.sim.grasp_placement import FLEXION, pregrasp, preshaped, table_cleared, towards_objects
+from bidexhd.sim.grasp_search import EpisodePaths, GraspAdjust, search_grasps
+from bidexhd.sim.reference_config import ReferenceConfig
+from bidexhd.sim.reference_poses import WristSolver, min_jerk, object_pose, pose, pose_path, start_pose
+from bidexhd.sim.reference_smoothing import resample, smooth
+from bidexhd.sim.retarget import Retargeter
 from bidexhd.sim.scene import Scene
 from bidexhd.sim.servo_lead import commanded, servo_lags
 from bidexhd.sim.stages import tracking_frequency
-from bidexhd.sim.table_clearance import TableClearance, clearing_offset, tilts
-from bidexhd.sim.wrist_chart import choose_chart, hinge_rotation, identity_charts, with_charts
+from bidexhd.sim.wrist_chart import choose_chart, identity_charts
 from bidexhd.tasks.taskset import Task, TaskSet
 from bidexhd.utils.cache import atomic_savez, cache_dir, digest
 from bidexhd.utils.rotations import matrix_to_quat, quat_distance, quat_to_matrix
 
 VERSION = 5  # 5: the squeeze ramps once to grip_squeeze (before: its steps summed, ~4.5 × grip_squeeze in stage 1)
 SIDE_JOINTS = leap.SIDE_DOF
-# Flexion joints of the LEAP hand (positive = closing); the abduction ("rot") joints are not squeezed.
-FLEXION = np.array([j for j, name in enumerate(leap.HAND_JOINTS) if not name.endswith("_rot")
-                    and name != "th_cmc"]) + leap.WRIST_DOF
-
-
-@dataclass(kw_only=True)
-class ReferenceConfig:
-    approach_speed: float = 0.4
-    """m/s: palm speed of the approach (minimum-jerk profile; the peak is 1.9× this)."""
-    approach_turn_speed: float = 3.0
-    """rad/s: palm turning speed of the approach."""
-    approach_clearance: float = 0.06
-    """m: the approach passes this far above the pre-grasp before descending onto it."""
-    descend_seconds: float = 0.4
-    """Duration of the descent from the clearance point onto the pre-grasp."""
-    grip_squeeze: float = 0.15
-    """rad: flexion joints close this far past the retargeted fingers from the grasp on."""
-    grip_steps: int = 10
-    """Control steps over which the squeeze ramps in, at the end of the grasp."""
-    carry_speed: float = 0.2
-    """m/s: object speed of the carry from its start pose to x̂_0."""
-    carry_turn_speed: float = 1.0
-    """rad/s: object turning speed of the carry."""
-    smoothing_sigma: float = 1.0
-    """Control steps: σ of the zero-phase Gaussian applied before the limiter (removes frame jitter)."""
-    max_velocity: tuple[float, float, float] = (0.05, 0.4, 0.25)
-    """Largest change per control step of a wrist slide (m), a wrist hinge or arm joint (rad), a finger (rad)."""
-    max_acceleration: tuple[float, float, float] = (0.02, 0.1, 0.08)
-    """Largest change of that change per control step, in the same order."""
-    palm_position_tolerance: float = 0.03
-    """m: a tracked frame misses when the reference palm is this far from the palm target (replay validation)."""
-    palm_rotation_tolerance: float = 0.5
-    """rad: or turned this far from it."""
-    palm_miss_share: float = 0.25
-    """Largest share of tracked frames that may miss; above it the reference is flagged unusable. Looser than
-    replay validation's 5 %: near the floating wrist's Euler singularity (inspect tasks turn the tool by up to
-    180°) the bounded hinge rates leave the palm turned off its target for a few frames (BENCHMARKS.md)."""
-    retarget: RetargetConfig = field(default_factory=RetargetConfig)
-    """The retargeting the reference is built from."""
-    grasp_search: GraspSearchConfig = field(default_factory=GraspSearchConfig)
-    """Off by default: each side's placed grasp as the human's. On: the palm offset and closure that best hold the
-    object when stage 1 is replayed physically (sim/grasp_search.py)."""
-    wrist_chart: bool = False
-    """Floating wrist: turn each side's hinge axes so that the episode's palm rotations stay away from gimbal lock
-    (sim/wrist_chart.py); the env's physics then uses the same axes. False: the world-aligned axes everywhere."""
-    chart_keep_margin: float = 0.6
-    """rad: the world-aligned chart is kept where every palm rotation of the episode stays this far from its lock."""
-    servo_lead: float = 0.0
-    """Fraction of each joint's servo lag by which the commanded reference leads its pose (sim/servo_lead.py): the
-    env's residual targets and the grasp search's replays play the commanded rows. 0: the poses themselves."""
-    grasp_approach: Literal["human", "preshape"] = "human"
-    """How the hand reaches its grasp. "human": the human's own motion relative to the object (frames 0 … g).
-    "preshape": the grasp's palm pose backed off `preshape_standoff` from the object's centre with the flexion
-    joints opened by `preshape_opening`, then straight in, then every finger closes at once (the human's motion
-    sweeps the larger LEAP hand into the objects and knocks them over before any grasp: BENCHMARKS.md, session 14)."""
-    preshape_standoff: float = 0.05
-    """m: the pre-grasp palm stands this far back from the grasp, on the line from the object's centre."""
-    preshape_opening: float = 0.5
-    """rad: the pre-grasp's flexion joints are the grasp's opened by this (within their range)."""
-    insert_seconds: float = 0.5
-    """Duration of the straight move from the pre-grasp onto the grasp (fingers still open)."""
-    close_seconds: float = 0.4
-    """Duration of the fingers' closing from the pre-shape onto the grasp's fingers (minimum jerk)."""
-    clear_table: bool = False
-    """Turn each placed grasp about its object's centre until the hand clears the table (sim/table_clearance.py):
-    most placed grasps put a hand geom into the table top. The grasp search, when on, starts from the turned grasp."""
-    table_margin: float = 0.005
-    """m: the clearance every hand geom keeps above the table at the grasp (closed, and pre-shaped if so)."""
-    max_tilt: float = 1.5708
-    """rad: the largest turn tried (6 tilt angles up to it, about 12 horizontal axes each)."""
 
 
 @dataclass
@@ -149,197 +83,63 @@ class ReferenceHands:
     "fallback", the reason, where the searched grasp's reference failed its checks and the human grasp's passed."""
 
 
-def _pose(pos: np.ndarray, mat: np.ndarray) -> np.ndarray:
-    out = np.eye(4)
-    out[:3, :3], out[:3, 3] = mat, pos
-    return out
-
-
-def _object_pose(task: Task, side: str, frame: int) -> np.ndarray:
-    key = leap.HANDED_OBJECT[side]
-    return _pose(task.trajectory[f"{key}_pos"][frame], quat_to_matrix(task.trajectory[f"{key}_quat"][frame]))
-
-
-def _start_pose(scene: Scene, side: str) -> np.ndarray:
-    adr = scene.sides[side].object_qpos_adr
-    return _pose(scene.initial_qpos[adr:adr + 3], quat_to_matrix(scene.initial_qpos[adr + 3:adr + 7]))
-
-
-class _WristSolver:
-    """Wrist (floating: closed form) or arm (palm-only differential IK, warm-started) joints for a palm pose."""
-
-    def __init__(self, scene: Scene, retargeter: Retargeter, charts: np.ndarray | None = None):
-        self.charts = identity_charts() if charts is None else charts
-        self.scene = replace(scene, model=with_charts(scene.model, self.charts))
-        self.retargeter = retargeter
-        self.data = mujoco.MjData(self.scene.model)
-        self._retargeted = (scene.model, mujoco.MjData(scene.model))
-
-    def solve(self, side: str, palm: np.ndarray, previous: np.ndarray) -> np.ndarray:
-        quat = matrix_to_quat(palm[:3, :3])
-        if self.scene.config.embodiment == "floating":
-            wrist = floating_wrist(self.scene, side, palm[:3, 3], quat, previous, self.charts[leap.SIDES.index(side)])
-            return _unwrap(wrist, previous)
-        import mink
-
-        rt = self.retargeter
-        conf, index = rt.configuration, self.scene.sides[side]
-        adr = index.qpos_adr[: leap.WRIST_DOF]
-        q = conf.q
-        q[adr] = previous
-        conf.update(q)
-        rt.palm_tasks[side].set_target(mink.SE3(np.concatenate([quat, palm[:3, 3]])))
-        for _ in range(rt.config.reseed_iterations):
-            velocity = mink.solve_ik(conf, [rt.palm_tasks[side]], 1.0, rt.config.solver, damping=rt.config.damping,
-                                     limits=rt.limits[:1])
-            conf.integrate_inplace(velocity, 1.0)
-            if np.abs(velocity).max() < rt.config.step_tolerance:
-                break
-        return conf.q[adr].copy()
-
-    def palm(self, side: str, joints: np.ndarray) -> np.ndarray:
-        """Forward kinematics: the palm site pose (4×4) of a side's 22 joints (hinges on this solver's charts)."""
-        return self._palm(self.scene.model, self.data, side, joints)
-
-    def retargeted_palm(self, side: str, joints: np.ndarray) -> np.ndarray:
-        """The same for the retargeting's joints, whose hinges are on the world-aligned chart."""
-        return self._palm(*self._retargeted, side, joints)
-
-    def _palm(self, model: mujoco.MjModel, data: mujoco.MjData, side: str, joints: np.ndarray) -> np.ndarray:
-        index = self.scene.sides[side]
-        data.qpos[:] = self.scene.initial_qpos
-        data.qpos[index.qpos_adr] = joints
-        mujoco.mj_kinematics(model, data)
-        return _pose(data.site_xpos[index.palm_site_id].copy(), data.site_xmat[index.palm_site_id].reshape(3, 3).copy())
-
-    def hinge_rotations(self, side: str, rows: np.ndarray) -> np.ndarray:
-        """(T, 3, 3): the rotation the wrist hinges make at each row (22 joints) of this solver's reference."""
-        chart = self.charts[leap.SIDES.index(side)]
-        return np.stack([hinge_rotation(r[3:leap.WRIST_DOF], chart) for r in rows])
-
-
-def _unwrap(wrist: np.ndarray, previous: np.ndarray) -> np.ndarray:
-    """Hinge angles moved by whole turns to the nearest of `previous` where the joint range allows it."""
-    out = wrist.copy()
-    for k in range(3, leap.WRIST_DOF):
-        candidate = previous[k] + (out[k] - previous[k] + math.pi) % (2 * math.pi) - math.pi
-        if abs(candidate) <= leap.WRIST_HINGE_RANGE:
-            out[k] = candidate
-    return out
-
-
-def _min_jerk(steps: int) -> np.ndarray:
-    s = np.linspace(0.0, 1.0, steps + 1)[1:]
-    return 10 * s**3 - 15 * s**4 + 6 * s**5
-
-
-def _pose_path(start: np.ndarray, end: np.ndarray, speed: float, turn_speed: float, dt: float,
-               min_steps: int = 1) -> list[np.ndarray]:
-    """Poses from `start` (excluded) to `end` (included) with a minimum-jerk profile whose mean speeds are at most
-    `speed` (m/s) and `turn_speed` (rad/s)."""
-    distance = np.linalg.norm(end[:3, 3] - start[:3, 3])
-    rotations = Rotation.from_matrix(np.stack([start[:3, :3], end[:3, :3]]))
-    angle = (rotations[0].inv() * rotations[1]).magnitude()
-    steps = max(min_steps, math.ceil(max(distance / speed, angle / turn_speed) / dt))
-    slerp = Slerp([0.0, 1.0], rotations)
-    return [_pose(start[:3, 3] + s * (end[:3, 3] - start[:3, 3]), slerp(s).as_matrix()) for s in _min_jerk(steps)]
-
-
-def _joint_limits(scene: Scene) -> np.ndarray:
-    return np.stack([scene.sides[s].ctrl_range for s in leap.SIDES])  # (2, 22, 2)
-
-
-def _bounds(config: ReferenceConfig, embodiment: str) -> tuple[np.ndarray, np.ndarray]:
-    """Per-joint (22,) velocity and acceleration bounds per control step."""
-    slide, hinge, finger = range(3)
-    kinds = ([slide] * 3 + [hinge] * 3) if embodiment == "floating" else [hinge] * leap.WRIST_DOF
-    kinds += [finger] * leap.HAND_DOF
-    return np.array([config.max_velocity[k] for k in kinds]), np.array([config.max_acceleration[k] for k in kinds])
-
-
-def limit_rates(values: np.ndarray, max_velocity: np.ndarray, max_acceleration: np.ndarray) -> np.ndarray:
-    """Follow `values` (T, J) from its first row with |Δ| ≤ max_velocity and |Δ²| ≤ max_acceleration per step,
-    braking ahead so as not to overshoot: a step v toward a target d away is allowed while the stopping distance
-    v + (v − a) + … ≈ v (v / a + 1) / 2 stays within d, i.e. v ≤ a (√(1 + 8 d / a) − 1) / 2."""
-    out = np.empty_like(values)
-    out[0], x, v = values[0], values[0].copy(), np.zeros(values.shape[1])
-    a = max_acceleration
-    for t in range(1, len(values)):
-        error = values[t] - x
-        braking = a * (np.sqrt(1.0 + 8.0 * np.abs(error) / a) - 1.0) / 2.0
-        wanted = np.sign(error) * np.minimum(np.minimum(max_velocity, braking), np.abs(error))
-        v = np.clip(wanted, v - a, v + a)
-        x = x + v
-        out[t] = x
-    return out
-
-
-def _resample(values: np.ndarray, f: int) -> np.ndarray:
-    """Demo-rate rows (n, ...) to the tracking clock: row k at demo time k / f, linearly interpolated."""
-    times = np.arange((len(values) - 1) * f + 1) / f
-    low = np.floor(times).astype(int)
-    high = np.minimum(low + 1, len(values) - 1)
-    w = (times - low).reshape(-1, *([1] * (values.ndim - 1)))
-    return (1 - w) * values[low] + w * values[high]
-
-
 def carry_object_path(scene: Scene, task: Task, side: str, config: ReferenceConfig, rows: int) -> np.ndarray:
     """(rows, 3): where one side's object is meant to be at each stage-1 row: its start pose until the carry, then
     the carry's path to x̂_0, which ends on the last row (the carry closes every side's stage 1)."""
-    start = _start_pose(scene, side)
-    carried = _pose_path(start, _object_pose(task, side, task.reference), config.carry_speed,
+    start = start_pose(scene, side)
+    carried = pose_path(start, object_pose(task, side, task.reference), config.carry_speed,
                          config.carry_turn_speed, scene.config.control_dt)
     return np.stack([start[:3, 3]] * max(0, rows - len(carried)) + [c[:3, 3] for c in carried])[-rows:]
 
 
-def _side_reference(scene: Scene, task: Task, side: str, joints: np.ndarray, solver: _WristSolver, f: int,
+def side_reference(scene: Scene, task: Task, side: str, joints: np.ndarray, solver: WristSolver, f: int,
                     squeeze: np.ndarray, config: ReferenceConfig,
                     adjust: GraspAdjust) -> tuple[np.ndarray, tuple[int, int], np.ndarray]:
     """One side's (stage-1 rows, (approach end, grasp end), tracked rows), unsmoothed; see the module doc.
     `adjust` moves the palm rigidly in its own frame from the grasp on and closes the flexion joints further."""
     dt, g = scene.config.control_dt, task.reference
-    start = _start_pose(scene, side)
+    start = start_pose(scene, side)
     squeeze = squeeze + adjust.closure * (squeeze > 0)
     # the human's palm relative to the object, frames 0..g, placed on the object's simulated start pose
-    relative = [np.linalg.inv(_object_pose(task, side, k)) @ solver.retargeted_palm(side, joints[k]) @ adjust.offset
+    relative = [np.linalg.inv(object_pose(task, side, k)) @ solver.retargeted_palm(side, joints[k]) @ adjust.offset
                 for k in range(g + 1)]
     placed = [start @ r for r in relative]
     initial = scene.initial_qpos[scene.sides[side].qpos_adr].copy()
     rows = [initial]
 
     def add_poses(poses, fingers):
-        for pose, hand in zip(poses, fingers, strict=True):
-            rows.append(np.concatenate([solver.solve(side, pose, rows[-1][: leap.WRIST_DOF]), hand]))
+        for palm, hand in zip(poses, fingers, strict=True):
+            rows.append(np.concatenate([solver.solve(side, palm, rows[-1][: leap.WRIST_DOF]), hand]))
 
     preshape = config.grasp_approach == "preshape"
     if preshape:
-        open_hand = _preshaped(scene, side, joints[g, leap.WRIST_DOF:], config)
-        first, first_hand = _pregrasp(task, side, start, placed[g], config.preshape_standoff), open_hand
+        open_hand = preshaped(scene, side, joints[g, leap.WRIST_DOF:], config)
+        first, first_hand = pregrasp(task, side, start, placed[g], config.preshape_standoff), open_hand
     else:
         first, first_hand = placed[0], joints[0, leap.WRIST_DOF:]
     above = first.copy()
     above[2, 3] += config.approach_clearance
-    path = _pose_path(solver.palm(side, initial), above, config.approach_speed, config.approach_turn_speed, dt)
+    path = pose_path(solver.palm(side, initial), above, config.approach_speed, config.approach_turn_speed, dt)
     add_poses(path, [initial[leap.WRIST_DOF:]] * len(path))
-    descent = _pose_path(above, first, config.approach_speed, config.approach_turn_speed, dt,
+    descent = pose_path(above, first, config.approach_speed, config.approach_turn_speed, dt,
                          min_steps=round(config.descend_seconds / dt))
-    blend = _min_jerk(len(descent))[:, None]
+    blend = min_jerk(len(descent))[:, None]
     add_poses(descent, (1 - blend) * initial[leap.WRIST_DOF:] + blend * first_hand)
     approach_end = len(rows)
     if preshape:
-        insert = _pose_path(first, placed[g], config.approach_speed, config.approach_turn_speed, dt,
+        insert = pose_path(first, placed[g], config.approach_speed, config.approach_turn_speed, dt,
                             min_steps=round(config.insert_seconds / dt))
         add_poses(insert, [open_hand] * len(insert))
-        close = _min_jerk(max(1, round(config.close_seconds / dt)))[:, None]
+        close = min_jerk(max(1, round(config.close_seconds / dt)))[:, None]
         add_poses([placed[g]] * len(close), (1 - close) * open_hand + close * joints[g, leap.WRIST_DOF:])
     else:
-        grasp_frames = _resample(np.stack(placed), f)
-        poses = [_pose(p[:3, 3], Rotation.from_matrix(p[:3, :3]).as_matrix()) for p in grasp_frames]  # orthonormal
-        add_poses(poses, _resample(joints[: g + 1, leap.WRIST_DOF:], f))
+        grasp_frames = resample(np.stack(placed), f)
+        poses = [pose(p[:3, 3], Rotation.from_matrix(p[:3, :3]).as_matrix()) for p in grasp_frames]  # orthonormal
+        add_poses(poses, resample(joints[: g + 1, leap.WRIST_DOF:], f))
     closed = rows[-1]
-    rows.extend(closed + r * squeeze for r in _min_jerk(config.grip_steps)[:, None])
+    rows.extend(closed + r * squeeze for r in min_jerk(config.grip_steps)[:, None])
     grasp_end = len(rows)
-    carried = _pose_path(start, _object_pose(task, side, g), config.carry_speed, config.carry_turn_speed, dt)
+    carried = pose_path(start, object_pose(task, side, g), config.carry_speed, config.carry_turn_speed, dt)
     add_poses([c @ relative[-1] for c in carried], [rows[-1][leap.WRIST_DOF:]] * len(carried))
     tracked = joints[g: task.end + 1].copy()
     previous = rows[-1][: leap.WRIST_DOF]
@@ -347,7 +147,7 @@ def _side_reference(scene: Scene, task: Task, side: str, joints: np.ndarray, sol
         palm = solver.retargeted_palm(side, tracked[k]) @ adjust.offset
         tracked[k, : leap.WRIST_DOF] = previous = solver.solve(side, palm, previous)
     tracked[:, leap.WRIST_DOF:] += squeeze[leap.WRIST_DOF:]
-    return np.stack(rows), (approach_end, grasp_end), _resample(tracked, f)
+    return np.stack(rows), (approach_end, grasp_end), resample(tracked, f)
 
 
 def build_reference(scene: Scene, task: Task, config: ReferenceConfig | None = None) -> ReferenceHands:
@@ -365,7 +165,7 @@ def build_reference(scene: Scene, task: Task, config: ReferenceConfig | None = N
     solver = wrist_solver(scene, task, joints, retargeter, f, config)
     scene = solver.scene  # the grasp search replays on the charted physics
     human = {s: GraspAdjust() for s in leap.SIDES}
-    start, table = _table_cleared(scene, task, joints, solver, config) if config.clear_table else (human, {})
+    start, table = table_cleared(scene, task, joints, solver, config) if config.clear_table else (human, {})
 
     def build(adjusts: dict[str, GraspAdjust]) -> ReferenceHands:
         return _assemble(scene, task, joints, solver, f, config, adjusts)
@@ -389,7 +189,7 @@ def build_reference(scene: Scene, task: Task, config: ReferenceConfig | None = N
         def commands(adjusts: dict[str, GraspAdjust]) -> tuple[np.ndarray, np.ndarray]:
             return tuple(commanded(rows, lags, dt, config.servo_lead) for rows in _rows(build(adjusts)))
 
-        towards = _towards_objects(task, joints, solver) if config.grasp_search.reach > 0 else None
+        towards = towards_objects(task, joints, solver) if config.grasp_search.reach > 0 else None
         searched, summary = search_grasps(scene, commands, episode_paths(scene, task, config), config.grasp_search,
                                           towards, start=start)
         grasp.update(summary)
@@ -409,87 +209,27 @@ def build_reference(scene: Scene, task: Task, config: ReferenceConfig | None = N
 
 
 def wrist_solver(scene: Scene, task: Task, joints: dict[str, np.ndarray], retargeter: Retargeter, f: int,
-                 config: ReferenceConfig) -> _WristSolver:
+                 config: ReferenceConfig) -> WristSolver:
     """The wrist solver of a task's reference: on its episode's charts (floating wrist, `wrist_chart`), else on
     the world-aligned hinge axes."""
-    solver = _WristSolver(scene, retargeter)
+    solver = WristSolver(scene, retargeter)
     if scene.config.embodiment != "floating" or not config.wrist_chart:
         return solver
     human = {s: GraspAdjust() for s in leap.SIDES}
-    return _WristSolver(scene, retargeter, _episode_charts(scene, task, joints, solver, f, config, human))
+    return WristSolver(scene, retargeter, _episode_charts(scene, task, joints, solver, f, config, human))
 
 
-def _episode_charts(scene: Scene, task: Task, joints: dict[str, np.ndarray], solver: _WristSolver, f: int,
+def _episode_charts(scene: Scene, task: Task, joints: dict[str, np.ndarray], solver: WristSolver, f: int,
                     config: ReferenceConfig, human: dict[str, GraspAdjust]) -> np.ndarray:
     """(2, 3, 3): each side's chart, from the hinge rotations of the human grasp's reference on the world-aligned
     chart (a searched grasp turns the palm by a few tenths of a radian, within the chart's margin)."""
     squeeze = np.zeros(SIDE_JOINTS)
     charts = []
     for side in leap.SIDES:
-        stage1, _, track = _side_reference(scene, task, side, joints[side], solver, f, squeeze, config, human[side])
+        stage1, _, track = side_reference(scene, task, side, joints[side], solver, f, squeeze, config, human[side])
         charts.append(choose_chart(solver.hinge_rotations(side, np.concatenate([stage1, track])),
                                    config.chart_keep_margin))
     return np.stack(charts)
-
-
-def placed_palm(scene: Scene, task: Task, side: str, joints: np.ndarray, solver: _WristSolver) -> np.ndarray:
-    """The human's palm relative to the object at the reference frame g, put on the object's simulated start pose
-    (the placed grasp, before any adjust); `joints`: the side's retargeted joints."""
-    g = task.reference
-    relative = np.linalg.inv(_object_pose(task, side, g)) @ solver.retargeted_palm(side, joints[g])
-    return _start_pose(scene, side) @ relative
-
-
-def _centre(task: Task, side: str, object_pose: np.ndarray) -> np.ndarray:
-    """(3,): the world position of a side's object's geometric centre with the object at `object_pose`."""
-    return (object_pose @ np.append(task.centres[f"{leap.HANDED_OBJECT[side]}_geometric_centre"], 1.0))[:3]
-
-
-def _preshaped(scene: Scene, side: str, hand: np.ndarray, config: ReferenceConfig) -> np.ndarray:
-    """The grasp's 16 finger joints with the flexion joints opened by `preshape_opening`, within their range."""
-    low = scene.sides[side].ctrl_range[leap.WRIST_DOF:, 0]
-    opening = np.zeros(leap.HAND_DOF)
-    opening[FLEXION - leap.WRIST_DOF] = config.preshape_opening
-    return np.maximum(hand - opening, np.minimum(low, hand))
-
-
-def _table_cleared(scene: Scene, task: Task, joints: dict[str, np.ndarray], solver: _WristSolver,
-                   config: ReferenceConfig) -> tuple[dict[str, GraspAdjust], dict]:
-    """Per side, the palm offset that turns the placed grasp clear of the table (sim/table_clearance.py), and a
-    summary per side."""
-    g, rotations = task.reference, tilts(6, config.max_tilt, 12)
-    adjusts, summary = {}, {}
-    for side in leap.SIDES:
-        grasp = joints[side][g, leap.WRIST_DOF:]
-        squeezed = grasp.copy()
-        squeezed[FLEXION - leap.WRIST_DOF] += config.grip_squeeze
-        hands = [squeezed] + ([_preshaped(scene, side, grasp, config)] if config.grasp_approach == "preshape" else [])
-        previous = joints[side][g, : leap.WRIST_DOF]
-        offset, summary[side] = clearing_offset(
-            TableClearance(solver.scene, side), lambda pose, s=side, q=previous: solver.solve(s, pose, q),
-            placed_palm(scene, task, side, joints[side], solver), hands, _centre(task, side, _start_pose(scene, side)),
-            config.table_margin, rotations)
-        adjusts[side] = GraspAdjust(offset)
-    return adjusts, summary
-
-
-def _pregrasp(task: Task, side: str, start: np.ndarray, grasp: np.ndarray, standoff: float) -> np.ndarray:
-    """The grasp's palm pose moved `standoff` back along the line from the object's centre (object at `start`)."""
-    away = grasp[:3, 3] - _centre(task, side, start)
-    out = grasp.copy()
-    out[:3, 3] += standoff * away / max(np.linalg.norm(away), 1e-9)
-    return out
-
-
-def _towards_objects(task: Task, joints: dict[str, np.ndarray], solver: _WristSolver) -> dict[str, np.ndarray]:
-    """Per side, the unit vector in the human palm's frame (reference frame) to its object's geometric centre."""
-    out = {}
-    for side in leap.SIDES:
-        palm = solver.retargeted_palm(side, joints[side][task.reference])
-        centre = _centre(task, side, _object_pose(task, side, task.reference))
-        local = (np.linalg.inv(palm) @ np.append(centre, 1.0))[:3]
-        out[side] = local / max(np.linalg.norm(local), 1e-9)
-    return out
 
 
 def _rows(reference: ReferenceHands) -> tuple[np.ndarray, np.ndarray]:
@@ -508,14 +248,14 @@ def episode_paths(scene: Scene, task: Task, config: ReferenceConfig) -> EpisodeP
                         tracking_frequency(1.0 / scene.config.control_dt, task.fps))
 
 
-def _assemble(scene: Scene, task: Task, joints: dict[str, np.ndarray], solver: _WristSolver, f: int,
+def _assemble(scene: Scene, task: Task, joints: dict[str, np.ndarray], solver: WristSolver, f: int,
               config: ReferenceConfig, adjusts: dict[str, GraspAdjust]) -> ReferenceHands:
     """Both sides' smoothed reference from the retargeted joints, each side's grasp adjusted."""
     squeeze = np.zeros(SIDE_JOINTS)
     squeeze[FLEXION] = config.grip_squeeze
     stage1, track, segments = {}, {}, {}
     for side in leap.SIDES:
-        stage1[side], segments[side], track[side] = _side_reference(scene, task, side, joints[side], solver, f,
+        stage1[side], segments[side], track[side] = side_reference(scene, task, side, joints[side], solver, f,
                                                                     squeeze, config, adjusts[side])
     # both sides share the stage-1 clock: pad the shorter approach with its first rows' pose
     length1 = max(len(stage1[s]) for s in leap.SIDES)
@@ -527,28 +267,13 @@ def _assemble(scene: Scene, task: Task, joints: dict[str, np.ndarray], solver: _
     approach_end = max(s[0] for s in segments.values())
     grasp_end = max(s[1] for s in segments.values())
     whole = np.concatenate([np.stack([stage1[s] for s in leap.SIDES], 1), np.stack([track[s] for s in leap.SIDES], 1)])
-    whole = _smooth(whole, scene, config)
+    whole = smooth(whole, scene, config)
     return ReferenceHands(task.task_id, scene.config.embodiment, whole[:length1], whole[length1:],
                           {"approach": [0, approach_end], "grasp": [approach_end, grasp_end],
                            "carry": [grasp_end, length1]}, True, wrist_chart=solver.charts.copy())
 
 
-def _smooth(whole: np.ndarray, scene: Scene, config: ReferenceConfig) -> np.ndarray:
-    """Zero-phase Gaussian, then the rate limiter, then the joint ranges; (T, 2, 22)."""
-    velocity, acceleration = _bounds(config, scene.config.embodiment)
-    out = np.empty_like(whole)
-    limits = _joint_limits(scene)
-    for s in range(2):
-        values = whole[:, s]
-        if config.smoothing_sigma > 0:
-            values = gaussian_filter1d(values, config.smoothing_sigma, axis=0, mode="nearest")
-            values[0] = whole[0, s]  # the episode's initial pose stays exact
-        values = limit_rates(values, velocity, acceleration)
-        out[:, s] = np.clip(values, limits[s, :, 0], limits[s, :, 1])
-    return out
-
-
-def palm_errors(solver: _WristSolver, task: Task, track: np.ndarray, f: int, config: ReferenceConfig,
+def palm_errors(solver: WristSolver, task: Task, track: np.ndarray, f: int, config: ReferenceConfig,
                 adjusts: dict[str, GraspAdjust] | None = None) -> dict:
     """Palm errors of the tracked rows against the demonstration's palm targets (frame ⌈k / f⌉ of the segment),
     each moved by its side's grasp adjust (the palm offset is meant)."""
@@ -559,7 +284,7 @@ def palm_errors(solver: _WristSolver, task: Task, track: np.ndarray, f: int, con
         frame = task.reference + math.ceil(k / f)
         for s, side in enumerate(leap.SIDES):
             palm = solver.palm(side, track[k, s])
-            target = _pose(task.trajectory[f"{side}_palm_pos"][frame],
+            target = pose(task.trajectory[f"{side}_palm_pos"][frame],
                            quat_to_matrix(task.trajectory[f"{side}_palm_quat"][frame])) @ offsets[side]
             position.append(np.linalg.norm(palm[:3, 3] - target[:3, 3]))
             mujoco.mju_mat2Quat(quat, palm[:3, :3].ravel())
