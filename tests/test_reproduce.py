@@ -54,6 +54,21 @@ def test_the_cpu_plan_helps_its_teachers_over_half_their_steps(tmp_path):
     assert env.assist.scales(0) == (0.0, 3.0) and env.assist.scales(400) == (1.0, 1.0)
 
 
+def test_the_quickstart_teacher_is_the_residual_recipe_and_its_replay_uses_the_same_references(tmp_path):
+    from bidexhd.reproduce.quickstart import BUDGETS, quickstart_stages
+
+    stages = quickstart_stages(BUDGETS["small"], tmp_path)
+    teacher = next(s for s in stages if s.kind == "teacher").settings
+    config = TeacherConfig(taskset="x.npz", **{k: v for k, v in teacher.items() if k not in ("taskset",)})
+    env = config.env_config()
+    assert config.init_std == 0.2 and env.action_mode == "residual"
+    assert env.reference.grasp_approach == "preshape" and env.reference.grasp_search.enabled
+    assert env.reward.scales.action == 2.0 and env.assist.scales(0) == (1.0, 1.0)  # no physics assist
+    replay = next(s for s in stages if s.kind == "baseline" and s.settings["baseline"] == "replay").settings
+    assert replay["env_overrides"] == {k: v for k, v in teacher["env_overrides"].items() if k != "action_mode"}
+    assert PRESETS["cpu"].teacher_init_std == TeacherConfig().init_std  # the CPU preset keeps the paper's teacher
+
+
 def test_run_plan_marks_stages_done_and_resumes_after_an_interruption(tmp_path, capsys):
     config = replace(PRESETS["cpu"], groups=GROUPS[:1], teacher_rows=(("ippo", "none"),),
                      student_teacher_algos=("ippo",), k_values=(5,), bc=False)

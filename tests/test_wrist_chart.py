@@ -71,3 +71,16 @@ def test_the_chosen_chart_moves_the_lock_away_and_far_episodes_keep_the_world_ax
     # the start (no turn) is never near a lock, whatever the chart
     charts = Rotation.random(50, random_state=2).as_matrix()
     np.testing.assert_allclose(lock_distance(IDENTITY[None], charts), np.pi / 2)
+
+
+def test_hinge_angles_of_a_stack_are_each_rotations_both_solutions():
+    chart = Rotation.random(random_state=5).as_matrix()
+    rotations = Rotation.random(7, random_state=6).as_matrix().reshape(7, 3, 3)
+    stacked = hinge_angles(rotations, chart)
+    assert stacked.shape == (7, 2, 3)
+    for rotation, both in zip(rotations, stacked, strict=True):
+        np.testing.assert_array_equal(both, hinge_angles(rotation, chart))
+        for angles in both:  # each solution makes the same rotation, the second within ±π
+            np.testing.assert_allclose(hinge_rotation(angles, chart), rotation, atol=1e-9)
+        assert np.abs(both[1]).max() <= np.pi
+    assert hinge_angles(rotations[:2].reshape(2, 1, 3, 3), chart).shape == (2, 1, 2, 3)

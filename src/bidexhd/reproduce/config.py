@@ -46,6 +46,9 @@ class ReproduceConfig:
     """Share of each teacher run over which the physics assist (EnvConfig.assist: gravity ×0 and friction ×3 at
     first) goes linearly to the true physics; 0: none (the paper). IPPO on (lift, vessel, figure) at 30
     CPU-minutes: Train r2 0.494 with it, 0.326 without (BENCHMARKS.md, "Physics assist")."""
+    teacher_init_std: float = 0.64
+    """Initial action std of every teacher (TeacherConfig.init_std: the public code's 0.64). A residual teacher
+    starts from the replay and explores around it with a smaller one (the quickstart's 0.2)."""
     teacher_checkpoint_interval: int = 250
     """Iterations between teacher checkpoints: what an interrupted run loses at most."""
     student_teacher_algos: tuple[str, ...] = ("ippo", "ppo")
@@ -91,6 +94,7 @@ class ReproduceConfig:
                      minimum=0)
         check_counts(self, ("nthread",), optional=True)
         check_number(self, "teacher_assist_share", minimum=0, maximum=1)
+        check_number(self, "teacher_init_std", above=0)
         for name in ("teacher_net", "student_net"):
             check_sizes(self, name)
         unknown = [a for a in self.student_teacher_algos if (a, "none") not in self.teacher_rows]

@@ -69,7 +69,7 @@ def build_plan(config: ReproduceConfig, out: str | Path, groups: tuple[Group, ..
                 "iterations": config.teacher_iterations, "hidden_sizes": config.teacher_net,
                 "checkpoint_interval": config.teacher_checkpoint_interval,
                 "env_overrides": {**teacher_assist(config), **config.env_overrides},
-                "optimizer": config.teacher_optimizer}))
+                "optimizer": config.teacher_optimizer, "init_std": config.teacher_init_std}))
             stages.append(_evaluation(f"teacher/{name}", run_dir, config))
             if ablation == "none":
                 teacher_dirs[group, algo] = run_dir

@@ -8,7 +8,7 @@ reproduction plan (bidexhd.reproduce.plan) with two stages in front, so it resum
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from bidexhd.reproduce.config import Group, ReproduceConfig
@@ -21,10 +21,18 @@ class QuickstartBudget:
     group: Group = ("lift", "vessel", "figure")
     """The group taught and distilled: every object starts outside ε = 0.1 m of its reference (holding still
     meets no stage 1), tracked segments of 19–68 frames, Train and Test New tasks."""
-    action_mode: str = "absolute"
-    """The teacher's EnvConfig.action_mode: the paper's absolute actions, which measured better than the residual
-    mode at 30 CPU-minutes on this group (BENCHMARKS.md, "Demonstration-guided teachers"). Teachers get the CPU
-    preset's physics assist over the first half of their iterations (ReproduceConfig.teacher_assist_share)."""
+    action_mode: str = "residual"
+    """The teacher's EnvConfig.action_mode. Residual: the teacher acts around the reference hands (zero action
+    replays them), which on this group is what scores at the quickstart's budget: deterministic Train r2 0.46–0.63
+    over the first 500 iterations against 0.10 for the paper's absolute actions with the physics assist after 600
+    (BENCHMARKS.md, "Quickstart" and session 15)."""
+    env_overrides: dict = field(default_factory=lambda: dict(RESIDUAL_RECIPE))
+    """More EnvConfig overrides of the teacher (and, but for the action mode, of the baselines)."""
+    teacher_init_std: float = 0.2
+    """The teacher's initial action std: a small one keeps the residual teacher near the replay it starts from."""
+    teacher_assist_share: float = 0.0
+    """Share of the teacher's run under the physics assist: none, since the grasps were searched in the true
+    physics (with it, residual IPPO on this group fell from Train r2 0.213 to 0.018: BENCHMARKS.md, session 11)."""
     only_group: bool = True
     """Build and validate only the taught group's tasks. Splits are taken within each group, so its tasks and
     splits are the whole suite's; the other 45 tasks would cost ~85 s of replay validation and teach nothing here."""
@@ -45,17 +53,22 @@ class QuickstartBudget:
     rollouts: int = 3
 
 
+RESIDUAL_RECIPE = {"reference.grasp_approach": "preshape", "reference.grasp_search.enabled": True,
+                   "reward.scales.action": 2.0}
+"""The residual teacher of session 14 (BENCHMARKS.md, "Grasps that hold in the replay"): the pre-shaped approach
+and searched grasps in its reference, and a residual-magnitude weight of 2 that keeps it near the replay."""
+
 BUDGETS = {
     # sized on the 2-core development machine (BENCHMARKS.md, "Quickstart"): about 20 minutes in all with the
     # machine shared. A student iteration of 32 envs × 512 points took 33 s there, 16 envs × 128 points 1.7 s
-    "small": QuickstartBudget(name="small", teacher_iterations=600, teacher_envs=64, teacher_net=(256, 256, 128),
+    "small": QuickstartBudget(name="small", teacher_iterations=400, teacher_envs=64, teacher_net=(256, 256, 128),
                               student_iterations=100, student_envs=16, student_net=(256, 256), student_points=128,
                               eval_episodes=2),
     # seconds: for the end-to-end test; its numbers mean nothing
     "tiny": QuickstartBudget(name="tiny", group=("pour", "vessel", "vessel"), pairs=4, teacher_iterations=2,
                              teacher_envs=2, teacher_net=(16, 16), student_iterations=1, student_envs=2,
                              student_net=(16, 16), student_points=32, eval_episodes=1, episode_length=12,
-                             rollouts=1),
+                             rollouts=1, env_overrides={"reference.grasp_approach": "preshape"}),  # no search: seconds
 }
 
 
@@ -64,12 +77,13 @@ def quickstart_config(budget: QuickstartBudget, taskset: str | Path) -> Reproduc
         name=f"quickstart-{budget.name}", taskset=str(taskset), groups=(budget.group,),
         teacher_rows=(("ippo", "none"),), teacher_num_envs=budget.teacher_envs,
         teacher_iterations=budget.teacher_iterations, teacher_net=budget.teacher_net,
-        teacher_checkpoint_interval=max(1, budget.teacher_iterations // 4), student_teacher_algos=("ippo",),
+        teacher_checkpoint_interval=max(1, budget.teacher_iterations // 4), teacher_init_std=budget.teacher_init_std,
+        teacher_assist_share=budget.teacher_assist_share, student_teacher_algos=("ippo",),
         k_values=(5,), student_num_envs=budget.student_envs, student_iterations=budget.student_iterations,
         student_net=budget.student_net, student_points=budget.student_points,
         student_checkpoint_interval=max(1, budget.student_iterations // 4), bc=False,
         eval_episodes=budget.eval_episodes, rollouts=budget.rollouts,
-        env_overrides={"action_mode": budget.action_mode,
+        env_overrides={"action_mode": budget.action_mode, **budget.env_overrides,
                        **({"episode_length": budget.episode_length, "approach_steps": None} if budget.episode_length
                           else {})})
 

@@ -108,8 +108,8 @@ def side_reference(scene: Scene, task: Task, side: str, joints: np.ndarray, solv
     rows = [initial]
 
     def add_poses(poses, fingers):
-        for palm, hand in zip(poses, fingers, strict=True):
-            rows.append(np.concatenate([solver.solve(side, palm, rows[-1][: leap.WRIST_DOF]), hand]))
+        wrists = solver.solve_path(side, poses, rows[-1][: leap.WRIST_DOF])
+        rows.extend(np.concatenate([wrist, hand]) for wrist, hand in zip(wrists, fingers, strict=True))
 
     preshape = config.grasp_approach == "preshape"
     if preshape:
@@ -142,10 +142,8 @@ def side_reference(scene: Scene, task: Task, side: str, joints: np.ndarray, solv
     carried = pose_path(start, object_pose(task, side, g), config.carry_speed, config.carry_turn_speed, dt)
     add_poses([c @ relative[-1] for c in carried], [rows[-1][leap.WRIST_DOF:]] * len(carried))
     tracked = joints[g: task.end + 1].copy()
-    previous = rows[-1][: leap.WRIST_DOF]
-    for k in range(len(tracked)):  # keep the wrist branch continuous with the carry
-        palm = solver.retargeted_palm(side, tracked[k]) @ adjust.offset
-        tracked[k, : leap.WRIST_DOF] = previous = solver.solve(side, palm, previous)
+    palms = [solver.retargeted_palm(side, row) @ adjust.offset for row in tracked]
+    tracked[:, : leap.WRIST_DOF] = solver.solve_path(side, palms, rows[-1][: leap.WRIST_DOF])  # the carry's branch
     tracked[:, leap.WRIST_DOF:] += squeeze[leap.WRIST_DOF:]
     return np.stack(rows), (approach_end, grasp_end), resample(tracked, f)
 

@@ -11,7 +11,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation, Slerp
 
 from bidexhd.sim import leap_constants as leap
-from bidexhd.sim.retarget import Retargeter, floating_wrist
+from bidexhd.sim.retarget import Retargeter, floating_wrist_branches, nearest_branch
 from bidexhd.sim.scene import Scene
 from bidexhd.sim.wrist_chart import hinge_rotation, identity_charts, with_charts
 from bidexhd.tasks.taskset import Task
@@ -45,11 +45,11 @@ class WristSolver:
         self._retargeted = (scene.model, mujoco.MjData(scene.model))
 
     def solve(self, side: str, palm: np.ndarray, previous: np.ndarray) -> np.ndarray:
-        quat = matrix_to_quat(palm[:3, :3])
         if self.scene.config.embodiment == "floating":
-            wrist = floating_wrist(self.scene, side, palm[:3, 3], quat, previous, self.charts[leap.SIDES.index(side)])
-            return _unwrap(wrist, previous)
+            return self.solve_path(side, palm[None], previous)[0]
         import mink
+
+        quat = matrix_to_quat(palm[:3, :3])
 
         rt = self.retargeter
         conf, index = rt.configuration, self.scene.sides[side]
@@ -65,6 +65,25 @@ class WristSolver:
             if np.abs(velocity).max() < rt.config.step_tolerance:
                 break
         return conf.q[adr].copy()
+
+    def solve_path(self, side: str, palms: np.ndarray | list[np.ndarray], previous: np.ndarray) -> np.ndarray:
+        """(T, 6): `solve` along palm poses (T, 4, 4), each warm-started from the one before (the first from
+        `previous`). The floating wrist's closed form runs on all poses at once; only the branch choice is serial."""
+        palms = np.asarray(palms, dtype=float).reshape(-1, 4, 4)
+        out = np.empty((len(palms), leap.WRIST_DOF))
+        if not len(palms):
+            return out
+        if self.scene.config.embodiment != "floating":
+            for t, palm in enumerate(palms):
+                previous = out[t] = self.solve(side, palm, previous)
+            return out
+        rotations = quat_to_matrix(matrix_to_quat(palms[:, :3, :3]))  # normalised, as a w-x-y-z target would be
+        slides, branches = floating_wrist_branches(self.scene, side, palms[:, :3, 3], rotations,
+                                                   self.charts[leap.SIDES.index(side)])
+        for t in range(len(palms)):
+            wrist = np.concatenate([slides[t], nearest_branch(branches[t], previous)])
+            previous = out[t] = _unwrap(wrist, previous)
+        return out
 
     def palm(self, side: str, joints: np.ndarray) -> np.ndarray:
         """Forward kinematics: the palm site pose (4×4) of a side's 22 joints (hinges on this solver's charts)."""
@@ -110,8 +129,9 @@ def pose_path(start: np.ndarray, end: np.ndarray, speed: float, turn_speed: floa
     rotations = Rotation.from_matrix(np.stack([start[:3, :3], end[:3, :3]]))
     angle = (rotations[0].inv() * rotations[1]).magnitude()
     steps = max(min_steps, math.ceil(max(distance / speed, angle / turn_speed) / dt))
-    slerp = Slerp([0.0, 1.0], rotations)
-    return [pose(start[:3, 3] + s * (end[:3, 3] - start[:3, 3]), slerp(s).as_matrix()) for s in min_jerk(steps)]
+    s = min_jerk(steps)
+    turns = Slerp([0.0, 1.0], rotations)(s).as_matrix()
+    return [pose(start[:3, 3] + k * (end[:3, 3] - start[:3, 3]), m) for k, m in zip(s, turns, strict=True)]
 
 
 def placed_palm(scene: Scene, task: Task, side: str, joints: np.ndarray, solver: WristSolver) -> np.ndarray:

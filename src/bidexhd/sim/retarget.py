@@ -215,13 +215,23 @@ def floating_wrist(scene: Scene, side: str, palm_pos: np.ndarray, palm_quat: np.
     Why: hinges limited to ±π trap differential IK at a limit when a hand turns past it (inspect tasks
     turn the tool by up to 180°, leaving 60° errors); the other solution is the same rotation within
     limits, at the price of a jump of the virtual wrist's joints."""
+    slides, branches = floating_wrist_branches(scene, side, palm_pos[None], quat_to_matrix(palm_quat)[None], chart)
+    return np.concatenate([slides[0], nearest_branch(branches[0], previous)])
+
+
+def floating_wrist_branches(scene: Scene, side: str, palm_pos: np.ndarray, palm_mat: np.ndarray,
+                            chart: np.ndarray = IDENTITY) -> tuple[np.ndarray, np.ndarray]:
+    """`floating_wrist` for many palm poses at once, before the branch choice: the slides (T, 3) and both hinge
+    solutions (T, 2, 3), within the joint ranges, for palm positions (T, 3) and rotation matrices (T, 3, 3)."""
     start = scene.model.body(f"{leap.PREFIX[side]}wrist").pos
-    branches = hinge_angles(quat_to_matrix(palm_quat) @ PALM_DOWN.T, chart)
     limit = leap.WRIST_HINGE_RANGE
-    branches = np.clip(branches, -limit, limit)
-    best = branches[np.argmin(np.abs(branches - previous[3:]).sum(axis=1))]
-    slides = np.clip(palm_pos - start, -leap.WRIST_SLIDE_RANGE, leap.WRIST_SLIDE_RANGE)
-    return np.concatenate([slides, best])
+    branches = np.clip(hinge_angles(palm_mat @ PALM_DOWN.T, chart), -limit, limit)
+    return np.clip(palm_pos - start, -leap.WRIST_SLIDE_RANGE, leap.WRIST_SLIDE_RANGE), branches
+
+
+def nearest_branch(branches: np.ndarray, previous: np.ndarray) -> np.ndarray:
+    """Of a wrist's two hinge solutions (2, 3), the one nearest the hinges of `previous` (6 wrist joints)."""
+    return branches[np.argmin(np.abs(branches - previous[3:]).sum(axis=1))]
 
 
 class Retargeter:

@@ -54,12 +54,16 @@ def choose_chart(rotations: np.ndarray, keep_margin: float, candidates: int = CA
 
 
 def hinge_angles(rotation: np.ndarray, chart: np.ndarray) -> np.ndarray:
-    """(2, 3): both Euler solutions (a, b, c) of a hinge rotation (3, 3) on a chart, the second wrapped to ±π."""
+    """(..., 2, 3): both Euler solutions (a, b, c) of hinge rotations (..., 3, 3) on a chart, the second wrapped
+    to ±π."""
+    rotation = np.asarray(rotation, dtype=float)
     with warnings.catch_warnings():  # at the lock any split of the outer turn is exact: scipy's choice is one
         warnings.filterwarnings("ignore", "Gimbal lock detected", UserWarning)
-        a, b, c = Rotation.from_matrix(chart.T @ rotation @ chart).as_euler("XYZ")
+        euler = Rotation.from_matrix((chart.T @ rotation @ chart).reshape(-1, 3, 3)).as_euler("XYZ")
+    a, b, c = euler.T
     wrap = lambda x: (x + np.pi) % (2 * np.pi) - np.pi  # noqa: E731
-    return np.array([[a, b, c], [wrap(a + np.pi), wrap(np.pi - b), wrap(c + np.pi)]])
+    both = np.stack([np.stack([a, b, c], -1), np.stack([wrap(a + np.pi), wrap(np.pi - b), wrap(c + np.pi)], -1)], 1)
+    return both.reshape(*rotation.shape[:-2], 2, 3)
 
 
 def hinge_rotation(angles: np.ndarray, chart: np.ndarray) -> np.ndarray:
