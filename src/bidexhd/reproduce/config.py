@@ -46,6 +46,9 @@ class ReproduceConfig:
     """Share of each teacher run over which the physics assist (EnvConfig.assist: gravity ×0 and friction ×3 at
     first) goes linearly to the true physics; 0: none (the paper). IPPO on (lift, vessel, figure) at 30
     CPU-minutes: Train r2 0.494 with it, 0.326 without (BENCHMARKS.md, "Physics assist")."""
+    teacher_rollouts: int = 8
+    """Control steps of every env per teacher iteration (TeacherConfig.rollouts; the public code's 8). More make
+    each PPO update average over more episodes: the quickstart's residual teacher uses 32."""
     teacher_init_std: float = 0.64
     """Initial action std of every teacher (TeacherConfig.init_std: the public code's 0.64). A residual teacher
     starts from the replay and explores around it with a smaller one (the quickstart's 0.2)."""
@@ -88,7 +91,8 @@ class ReproduceConfig:
         self.teacher_rows = tuple(tuple(r) for r in self.teacher_rows)
         for name in ("student_teacher_algos", "k_values", "teacher_net", "student_net", "baselines"):
             setattr(self, name, tuple(getattr(self, name)))
-        check_counts(self, ("teacher_num_envs", "teacher_iterations", "student_num_envs", "student_iterations",
+        check_counts(self, ("teacher_num_envs", "teacher_iterations", "teacher_rollouts", "student_num_envs",
+                            "student_iterations",
                             "student_points", "eval_episodes"))
         check_counts(self, ("teacher_checkpoint_interval", "student_checkpoint_interval", "rollouts", "seed"),
                      minimum=0)

@@ -44,11 +44,9 @@ def resolve_groups(config: ReproduceConfig) -> tuple[Group, ...]:
 
 def teacher_assist(config: ReproduceConfig) -> dict[str, Any]:
     """The physics-assist overrides of a teacher run: help over `teacher_assist_share` of its control steps."""
-    from bidexhd.algorithms.teacher_config import TeacherConfig
-
     if config.teacher_assist_share <= 0:
         return {}
-    steps = round(config.teacher_assist_share * config.teacher_iterations * TeacherConfig().rollouts)
+    steps = round(config.teacher_assist_share * config.teacher_iterations * config.teacher_rollouts)
     return {"assist.gravity": 0.0, "assist.friction": 3.0, "assist.steps": max(1, steps)}
 
 
@@ -69,7 +67,8 @@ def build_plan(config: ReproduceConfig, out: str | Path, groups: tuple[Group, ..
                 "iterations": config.teacher_iterations, "hidden_sizes": config.teacher_net,
                 "checkpoint_interval": config.teacher_checkpoint_interval,
                 "env_overrides": {**teacher_assist(config), **config.env_overrides},
-                "optimizer": config.teacher_optimizer, "init_std": config.teacher_init_std}))
+                "optimizer": config.teacher_optimizer, "init_std": config.teacher_init_std,
+                "rollouts": config.teacher_rollouts}))
             stages.append(_evaluation(f"teacher/{name}", run_dir, config))
             if ablation == "none":
                 teacher_dirs[group, algo] = run_dir
@@ -111,8 +110,8 @@ def _evaluation(trained: str, run_dir: Path, config: ReproduceConfig) -> Stage:
 def budget_sentence(config: ReproduceConfig, groups: tuple[Group, ...]) -> str:
     students = "students and BC" if config.bc else "students"
     return (f"Budget ('{config.name}' configuration): {len(groups)} sub-task group(s); teachers "
-            f"{config.teacher_iterations} iterations × {config.teacher_num_envs} envs × 8 steps, net "
-            f"{list(config.teacher_net)}; {students} {config.student_iterations} iterations × "
+            f"{config.teacher_iterations} iterations × {config.teacher_num_envs} envs × {config.teacher_rollouts} "
+            f"steps, net {list(config.teacher_net)}; {students} {config.student_iterations} iterations × "
             f"{config.student_num_envs} envs, {config.student_points} points per cloud; evaluation "
             f"{config.eval_episodes} episode(s) per task; seed {config.seed}.")
 

@@ -23,11 +23,13 @@ class QuickstartBudget:
     meets no stage 1), tracked segments of 19–68 frames, Train and Test New tasks."""
     action_mode: str = "residual"
     """The teacher's EnvConfig.action_mode. Residual: the teacher acts around the reference hands (zero action
-    replays them), which on this group is what scores at the quickstart's budget: deterministic Train r2 0.46–0.63
-    over the first 500 iterations against 0.10 for the paper's absolute actions with the physics assist after 600
-    (BENCHMARKS.md, "Quickstart" and session 15)."""
+    replays them), which on this group is what scores at the quickstart's budget: deterministic Train r2 0.56–0.66
+    over its first 200 iterations of 32 steps against 0.10 for the paper's absolute actions with the physics
+    assist after 600 of 8 (BENCHMARKS.md, "Quickstart" and session 15)."""
     env_overrides: dict = field(default_factory=lambda: dict(RESIDUAL_RECIPE))
     """More EnvConfig overrides of the teacher (and, but for the action mode, of the baselines)."""
+    teacher_rollouts: int = 8
+    """Control steps of every env per teacher iteration (TeacherConfig.rollouts)."""
     teacher_init_std: float = 0.2
     """The teacher's initial action std: a small one keeps the residual teacher near the replay it starts from."""
     teacher_assist_share: float = 0.0
@@ -61,7 +63,10 @@ and searched grasps in its reference, and a residual-magnitude weight of 2 that 
 BUDGETS = {
     # sized on the 2-core development machine (BENCHMARKS.md, "Quickstart"): about 20 minutes in all with the
     # machine shared. A student iteration of 32 envs × 512 points took 33 s there, 16 envs × 128 points 1.7 s
-    "small": QuickstartBudget(name="small", teacher_iterations=400, teacher_envs=64, teacher_net=(256, 256, 128),
+    # the teacher: 100 iterations × 64 envs × 32 steps (BENCHMARKS.md, session 15: at 8 steps per iteration the
+    # residual teacher walks off its replay; at 32 it stays above it)
+    "small": QuickstartBudget(name="small", teacher_iterations=100, teacher_rollouts=32, teacher_envs=64,
+                              teacher_net=(256, 256, 128),
                               student_iterations=100, student_envs=16, student_net=(256, 256), student_points=128,
                               eval_episodes=2),
     # seconds: for the end-to-end test; its numbers mean nothing
@@ -78,6 +83,7 @@ def quickstart_config(budget: QuickstartBudget, taskset: str | Path) -> Reproduc
         teacher_rows=(("ippo", "none"),), teacher_num_envs=budget.teacher_envs,
         teacher_iterations=budget.teacher_iterations, teacher_net=budget.teacher_net,
         teacher_checkpoint_interval=max(1, budget.teacher_iterations // 4), teacher_init_std=budget.teacher_init_std,
+        teacher_rollouts=budget.teacher_rollouts,
         teacher_assist_share=budget.teacher_assist_share, student_teacher_algos=("ippo",),
         k_values=(5,), student_num_envs=budget.student_envs, student_iterations=budget.student_iterations,
         student_net=budget.student_net, student_points=budget.student_points,
