@@ -5,7 +5,8 @@ The training window in metrics.csv samples the policy's exploration noise; a tea
 (`bidexhd evaluate`), and the two can move apart: a residual teacher's window can rise while its deterministic
 score falls (BENCHMARKS.md, session 15). Usage:
 
-    .venv/bin/python benchmarks/checkpoint_curve.py RUN_DIR --out-dir DIR [--every 200] [--episodes 16]
+    .venv/bin/python benchmarks/checkpoint_curve.py RUN_DIR --out-dir DIR [--every 200] [--episodes 16] \
+        [--baseline BASELINE_JSON]    # e.g. the replay's `bidexhd evaluate --baseline replay` JSON, drawn flat
 
 Writes DIR/eval16_<run>_iterNNNN.json per checkpoint (kept: a rerun evaluates only the missing ones),
 DIR/checkpoint_curve_<run>.csv and DIR/checkpoint_curve_<run>.png.
@@ -50,8 +51,11 @@ def row(iteration: int, cpu_s: float, result: dict) -> dict:
             "test_new_r2@0.1": new.get("r2@0.1", float("nan"))}
 
 
-def plot(rows: list[dict], title: str, out: Path) -> None:
+def plot(rows: list[dict], title: str, out: Path, baseline: dict | None = None) -> None:
     figure, axis = plt.subplots(figsize=(7, 4))
+    if baseline is not None:
+        axis.axhline(baseline["splits"]["train"]["mean"]["r2@0.1"], color="grey", linestyle="-.",
+                     label="baseline train r2@0.1")
     minutes = [r["cpu_s"] / 60 for r in rows]
     for key, style in (("train_r1@0.1", "-o"), ("train_r2@0.1", "-s"), ("train_r2@0.05", "--s"),
                        ("test_new_r2@0.1", ":^")):
@@ -70,6 +74,7 @@ def main() -> None:
     parser.add_argument("--out-dir", type=Path, required=True)
     parser.add_argument("--every", type=int, default=200, help="evaluate checkpoints whose iteration is a multiple")
     parser.add_argument("--episodes", type=int, default=16)
+    parser.add_argument("--baseline", type=Path, default=None, help="an evaluation JSON drawn as a flat line")
     args = parser.parse_args()
     args.out_dir.mkdir(parents=True, exist_ok=True)
     metrics = read_metrics(args.run / "metrics.csv")
@@ -86,7 +91,8 @@ def main() -> None:
         writer = csv.DictWriter(handle, COLUMNS)
         writer.writeheader()
         writer.writerows(rows)
-    plot(rows, args.run.name, args.out_dir / f"checkpoint_curve_{args.run.name}.png")
+    baseline = json.loads(args.baseline.read_text()) if args.baseline else None
+    plot(rows, args.run.name, args.out_dir / f"checkpoint_curve_{args.run.name}.png", baseline)
 
 
 if __name__ == "__main__":
