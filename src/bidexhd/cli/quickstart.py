@@ -1,6 +1,6 @@
 """`bidexhd quickstart`: the whole pipeline on one group of the default task suite — tasks from the real GRAB
 motions, replay validation, an IPPO teacher, a DAgger student, evaluation of both, the report — sized by
-`--budget` (small: about 20 minutes on 2 CPU cores). Running it again resumes where it stopped."""
+`--budget` (small: about 7–12 minutes on 2 CPU cores). Running it again resumes where it stopped."""
 
 from __future__ import annotations
 
@@ -20,7 +20,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     quickstart.add_argument("--suite", default="grab_default", help="task-suite name or definition JSON path")
     add_suite_alias(quickstart)
     quickstart.add_argument("--budget", choices=("small", "tiny"), default="small",
-                            help="small: ~20 min on 2 cores; tiny: seconds, a smoke test whose numbers mean nothing")
+                            help="small: ~7-12 min on 2 cores; tiny: seconds, a smoke test whose numbers mean nothing")
     quickstart.add_argument("--no-progress", action="store_true", help="no progress bars")
     quickstart.set_defaults(handler=run)
 

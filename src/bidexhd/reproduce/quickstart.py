@@ -61,8 +61,9 @@ RESIDUAL_RECIPE = {"reference.grasp_approach": "preshape", "reference.grasp_sear
 and searched grasps in its reference, and a residual-magnitude weight of 2 that keeps it near the replay."""
 
 BUDGETS = {
-    # sized on the 2-core development machine (BENCHMARKS.md, "Quickstart"): about 20 minutes in all with the
-    # machine shared. A student iteration of 32 envs × 512 points took 33 s there, 16 envs × 128 points 1.7 s
+    # sized on the 2-core development machine (BENCHMARKS.md, "Quickstart"): 7.3 minutes in all on idle cores with
+    # an empty reference cache (session 15). A student iteration of 32 envs × 512 points took 33 s there, 16 envs ×
+    # 128 points 1.7 s.
     # the teacher: 100 iterations × 64 envs × 32 steps (BENCHMARKS.md, session 15: at 8 steps per iteration the
     # residual teacher walks off its replay; at 32 it stays above it)
     "small": QuickstartBudget(name="small", teacher_iterations=100, teacher_rollouts=32, teacher_envs=64,
