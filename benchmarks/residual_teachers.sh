@@ -5,6 +5,9 @@
 #   benchmarks/residual_teachers.sh TASKSET OUT_DIR RESULTS_DIR MODE GROUP [GROUP ...]
 # MODE: residual (--env action_mode=residual) or paper (the paper's absolute actions). Env: MINUTES (CPU budget per
 # run, default 30), EXTRA (more train-teacher flags, e.g. "--env reference_start_share=0.5"), TAG (run-name suffix).
+# The best residual recipe so far (BENCHMARKS.md, session 15): EXTRA="--env reference.grasp_approach=preshape
+#   --env reference.grasp_search.enabled=true --env reward.scales.action=2.0 --init-std 0.2 --rollouts 32
+#   --checkpoint-interval 25".
 set -euo pipefail
 taskset=$1 out=$2 results=$3 mode=$4
 shift 4
