@@ -18,8 +18,6 @@ import argparse
 import csv
 import json
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import matplotlib
@@ -27,6 +25,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 
+from bidexhd.algorithms.evaluation_file import write_evaluation
+from bidexhd.algorithms.policy_kinds import evaluate_checkpoint
 from bidexhd.report.runs import read_metrics
 
 COLUMNS = ("iteration", "cpu_s", "train_r1@0.1", "train_r2@0.1", "train_r2@0.05", "test_new_r1@0.1",
@@ -39,9 +39,8 @@ def checkpoints(run: Path, every: int) -> list[tuple[int, Path]]:
 
 
 def evaluate(checkpoint: Path, out: Path, episodes: int) -> None:
-    subprocess.run([sys.executable, "-m", "bidexhd.cli.main", "evaluate", "--checkpoint", str(checkpoint),
-                    "--episodes", str(episodes), "--nthread", "1", "--no-progress", "--out", str(out)],
-                   check=True, stdout=subprocess.DEVNULL)
+    """`bidexhd evaluate --checkpoint CHECKPOINT --nthread 1 --out OUT`, in this process."""
+    write_evaluation(out, evaluate_checkpoint(checkpoint, episodes=episodes, nthread=1))
 
 
 def row(iteration: int, cpu_s: float, result: dict) -> dict:

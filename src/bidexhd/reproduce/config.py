@@ -92,8 +92,7 @@ class ReproduceConfig:
         for name in ("student_teacher_algos", "k_values", "teacher_net", "student_net", "baselines"):
             setattr(self, name, tuple(getattr(self, name)))
         check_counts(self, ("teacher_num_envs", "teacher_iterations", "teacher_rollouts", "student_num_envs",
-                            "student_iterations",
-                            "student_points", "eval_episodes"))
+                            "student_iterations", "student_points", "eval_episodes"))
         check_counts(self, ("teacher_checkpoint_interval", "student_checkpoint_interval", "rollouts", "seed"),
                      minimum=0)
         check_counts(self, ("nthread",), optional=True)

@@ -114,7 +114,7 @@ def replay_costs(scene: Scene, references: list[tuple[np.ndarray, np.ndarray]], 
     low, high = (np.concatenate([s.ctrl_range[:, i] for s in sides]) for i in (0, 1))
     n = len(references)
     # every candidate is its own world, so the threads change the wall time only, never a cost
-    physics = BatchedPhysics([scene.model] * n, scene.config.substeps, min(n, len(os.sched_getaffinity(0))))
+    physics = BatchedPhysics([scene.model] * n, scene.config.substeps, min(n, os.cpu_count() or 1))
     physics.set_state(np.arange(n), np.repeat(scene.initial_qpos[None], n, 0))
     carry = [paths.carry(len(stage1)) for stage1, _ in references]
     track_steps = (len(paths.track) - 1) * paths.f + 1

@@ -45,12 +45,12 @@ class WristSolver:
         self._retargeted = (scene.model, mujoco.MjData(scene.model))
 
     def solve(self, side: str, palm: np.ndarray, previous: np.ndarray) -> np.ndarray:
-        if self.scene.config.embodiment == "floating":
-            return self.solve_path(side, palm[None], previous)[0]
+        return self.solve_path(side, palm[None], previous)[0]
+
+    def _solve_arm(self, side: str, palm: np.ndarray, previous: np.ndarray) -> np.ndarray:
         import mink
 
         quat = matrix_to_quat(palm[:3, :3])
-
         rt = self.retargeter
         conf, index = rt.configuration, self.scene.sides[side]
         adr = index.qpos_adr[: leap.WRIST_DOF]
@@ -75,7 +75,7 @@ class WristSolver:
             return out
         if self.scene.config.embodiment != "floating":
             for t, palm in enumerate(palms):
-                previous = out[t] = self.solve(side, palm, previous)
+                previous = out[t] = self._solve_arm(side, palm, previous)
             return out
         rotations = quat_to_matrix(matrix_to_quat(palms[:, :3, :3]))  # normalised, as a w-x-y-z target would be
         slides, branches = floating_wrist_branches(self.scene, side, palms[:, :3, 3], rotations,
