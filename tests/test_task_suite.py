@@ -9,6 +9,7 @@ import pytest
 
 from bidexhd.datasets.task_suite import DEFAULT_SUITE, TaskSuiteError, build_demonstrations, load_suite, suite_of
 from bidexhd.tasks.builder import build_taskset
+from bidexhd.tasks.keyframes import fingertip_clearance
 from bidexhd.tasks.taskset import TaskSet
 from bidexhd.utils.rotations import quat_to_matrix
 
@@ -63,6 +64,23 @@ def test_tasks_are_placed_on_the_table_with_grasp_centres_on_the_objects(default
         palm = t.trajectory["right_palm_pos"] - t.trajectory["right_wrist_pos"]
         fingers = quat_to_matrix(t.trajectory["right_wrist_quat"])[..., 0]
         np.testing.assert_allclose(np.sum(palm * fingers, axis=1), 0.045, atol=1e-9)
+
+
+@pytest.mark.slow
+def test_every_reference_timestep_has_both_human_hands_at_their_objects(default_taskset):
+    """GRAB's scissors slide 3 cm before either hand reaches them; the paper's rule alone put use's references
+    there, 5-13 cm before the grasp."""
+    taskset, _ = default_taskset
+    for t in taskset.tasks:
+        g, tr = t.reference, t.trajectory
+        for hand, role in (("right", "tool"), ("left", "object")):
+            clearance = fingertip_clearance(tr[f"{hand}_fingertips"][g:g + 1], tr[f"{role}_pos"][g:g + 1],
+                                            tr[f"{role}_quat"][g:g + 1],
+                                            taskset.assets[getattr(t, f"{role}_mesh")].grasp_samples)
+            assert clearance[0] <= 0.02, (t.task_id, hand, clearance)
+    moved = {t.task_id: t.reference for t in taskset.tasks if t.reference_rule == "distance-change-at-objects"}
+    assert {"grab/scissors_use1+mouse_lift", "grab/scissors_use1+phone_lift"} <= moved.keys()
+    assert min(moved.values()) >= 10
 
 
 @pytest.mark.slow

@@ -11,7 +11,7 @@ from bidexhd.demonstrations.format import Demonstration
 from bidexhd.errors import TaskSetError
 from bidexhd.tasks.config import TaskBuildConfig
 from bidexhd.tasks.grasp_centre import geometric_centre, grasp_centre
-from bidexhd.tasks.keyframes import find_key_frames
+from bidexhd.tasks.keyframes import find_key_frames, hands_at_objects
 from bidexhd.tasks.object_assets import ObjectAsset, build_object_asset
 from bidexhd.tasks.placement import placed_trajectory, task_offset
 from bidexhd.tasks.splits import assign_all_splits
@@ -34,7 +34,10 @@ def sequence_order(demo: Demonstration) -> tuple[float, str]:
 
 def build_task(demo: Demonstration, assets: dict[str, ObjectAsset], config: TaskBuildConfig) -> Task:
     tool, obj = assets[demo.meta["tool_mesh"]], assets[demo.meta["object_mesh"]]
-    keys = find_key_frames(demo, config)
+    at_objects = None
+    if config.reference_contact_distance is not None:
+        at_objects = hands_at_objects(demo, tool.grasp_samples, obj.grasp_samples, config.reference_contact_distance)
+    keys = find_key_frames(demo, config, at_objects)
     if keys.end - keys.reference + 1 < config.min_track_frames:
         raise TaskRejected(f"{demo.path}: tracked segment has {keys.end - keys.reference + 1} frames "
                            f"(reference {keys.reference}, end {keys.end}); needs {config.min_track_frames}")

@@ -18,6 +18,10 @@ class TaskBuildConfig:
     reference_distance_change: float = 0.01
     """A change of the tool–object distance larger than this (m) from its initial value marks the
     reference timestep (the paper's "first sudden change")."""
+    reference_contact_distance: float | None = 0.02
+    """Ours, not the paper's: the distance change marks the reference only in frames where both hands have a
+    fingertip within this (m) of their object's surface (sampled); GRAB's scissors slide before any hand reaches
+    them. None: the paper's rule alone."""
     smoothing_seconds: float = 0.1
     """Width of the centred moving average applied before detecting key frames."""
     fallback_rise: float = 0.01
