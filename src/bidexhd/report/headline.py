@@ -13,6 +13,7 @@ from bidexhd.report.rows import (
     MODE_SUFFIX,
     PAPER_K,
     RESIDUAL,
+    RESIDUAL_FEEDBACK,
     RESIDUAL_GRASPS,
     TABLE1_ROWS,
     RowSpec,
@@ -52,10 +53,13 @@ def headline_table(evals: Sequence[Evaluation], taskset: TaskSetInfo | None,
     modes = (f"Rows named '…{MODE_SUFFIX[RESIDUAL]}': policies acting in the residual action mode (joint target = "
              "retargeted human reference + residual; students and BC: trained in that mode's env, e.g. distilled "
              "from such teachers), not in the paper; the paper row beside one is the paper's method of the same "
-             "name, in absolute mode. ") if ran_modes & {RESIDUAL, RESIDUAL_GRASPS} else ""
+             "name, in absolute mode. ") if ran_modes & {RESIDUAL, RESIDUAL_GRASPS, RESIDUAL_FEEDBACK} else ""
     if RESIDUAL_GRASPS in ran_modes:
         modes += (f"'…{MODE_SUFFIX[RESIDUAL_GRASPS]}': the same around a reference whose grasps a physical search "
                   "chose (sim/grasp_search.py). ")
+    if RESIDUAL_FEEDBACK in ran_modes:
+        modes += (f"'…{MODE_SUFFIX[RESIDUAL_FEEDBACK]}': the same with the wrists corrected along each object's "
+                  "position error (sim/object_feedback.py). ")
     return _table(_rows(evals, TABLE1_ROWS, taskset, epsilon), "table1",
                   f"Table 1: r1 / r2 per split, ε_succ = ε_track = {epsilon:g}, ours beside the paper",
                   f"{AVERAGING} +DAgger rows: students with K = {PAPER_K}. Rows labelled '{paper.LABEL}' are the "

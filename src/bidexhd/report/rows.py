@@ -21,10 +21,13 @@ PAPER_K = 5
 RESIDUAL = "residual"
 RESIDUAL_GRASPS = "residual+grasps"
 """Residual mode around a reference whose grasps the physical search chose (EnvConfig.reference.grasp_search)."""
-MODES = (ABSOLUTE, RESIDUAL, RESIDUAL_GRASPS)
+RESIDUAL_FEEDBACK = "residual+grasps+feedback"
+"""The same with the object feedback on the wrists (EnvConfig.object_feedback)."""
+MODES = (ABSOLUTE, RESIDUAL, RESIDUAL_GRASPS, RESIDUAL_FEEDBACK)
 """The action modes that have rows: the paper's first."""
 MODE_SUFFIX = {ABSOLUTE: "", RESIDUAL: ", residual (ours: demo-guided)",
-               RESIDUAL_GRASPS: ", residual, searched grasps (ours: demo-guided)"}
+               RESIDUAL_GRASPS: ", residual, searched grasps (ours: demo-guided)",
+               RESIDUAL_FEEDBACK: ", residual, searched grasps, object feedback (ours: demo-guided)"}
 
 
 @dataclass(frozen=True)
@@ -69,10 +72,15 @@ PAPER_ROWS = tuple(spec for spec in TABLE1_ROWS if spec.mode == ABSOLUTE)
 IPPO_DAGGER = {spec.mode: spec for spec in STUDENT_ROWS if spec.paper == "BiDexHD-IPPO+DAgger"}
 """Action mode → its BiDexHD-IPPO+DAgger row (K = 5)."""
 HOLD = RowSpec("hold-still baseline", lambda e: e.policy == "baseline" and e.algo == "hold")
-BASELINE_ROWS = (HOLD, RowSpec("replay baseline (zero residual)",
-                               lambda e: e.policy == "baseline" and e.algo == "replay" and e.mode != RESIDUAL_GRASPS),
-                 RowSpec("replay baseline, searched grasps",
-                         lambda e: e.policy == "baseline" and e.algo == "replay" and e.mode == RESIDUAL_GRASPS))
+
+
+def _replay(modes: tuple[str, ...], exclude: bool = False) -> Callable[[Evaluation], bool]:
+    return lambda e: e.policy == "baseline" and e.algo == "replay" and (e.mode in modes) != exclude
+
+
+BASELINE_ROWS = (HOLD, RowSpec("replay baseline (zero residual)", _replay((RESIDUAL_GRASPS, RESIDUAL_FEEDBACK), True)),
+                 RowSpec("replay baseline, searched grasps", _replay((RESIDUAL_GRASPS,))),
+                 RowSpec("replay baseline, searched grasps, object feedback", _replay((RESIDUAL_FEEDBACK,))))
 K_ROWS = {mode: tuple(RowSpec(f"K = {k}", _student("ippo", mode, k), mode=mode) for k in K_VALUES) for mode in MODES}
 """Action mode → the K table's columns: IPPO-distilled students of each K."""
 

@@ -20,11 +20,13 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from bidexhd.errors import ArgumentError
 from bidexhd.sim.env_config import EnvConfig
 from bidexhd.sim.fused_post_step import FusedPostStep
 from bidexhd.sim.fused_step import ACTION_MODES, joint_controls
 from bidexhd.sim.leap_constants import HAND_DOF, WRIST_DOF
 from bidexhd.sim.metrics import EpisodeMetrics
+from bidexhd.sim.object_feedback import ObjectFeedback, slide_axes
 from bidexhd.sim.object_guide import guide_wrench
 from bidexhd.sim.observation_layout import (
     FINGERTIP_SENSORS,
@@ -149,6 +151,7 @@ class BimanualEnv:
         self._assist_scales = (1.0, 1.0)
         self._guide = self._object_guide_data() if self.config.assist.guides_objects else None
         self._guide_faded = False
+        self._feedback = self._object_feedback() if self.config.object_feedback.active else None
         self._rng = np.random.default_rng(self.config.seed)
         self._switch_pool = (SwitchStatePool(len(self.tasks), self.config.switch_start_capacity, self.scene.model.nq,
                                              self.scene.model.nv, 2 * ACTION_SIZE, 2 * ACTION_SIZE)
@@ -250,6 +253,8 @@ class BimanualEnv:
         """`controls` and the actions stacked by side (2N, 22) for the next observations' previous action."""
         n = self.num_envs
         left, right = (actions[s].detach().to("cpu", torch.float32).numpy() for s in SIDES)
+        if self._feedback is not None:
+            left, right = (self._feedback.add_to(s, a) for s, a in zip(SIDES, (left, right), strict=True))
         action, targets = np.empty((n, 2 * ACTION_SIZE), np.float32), np.empty((n, 2 * ACTION_SIZE), np.float32)
         stacked, ctrl = np.empty((2 * n, ACTION_SIZE), np.float32), np.zeros((n, self.scene.model.nu))
         residual = self.residual.copy()  # `controls` has no side effects: `step` keeps the updated offsets
@@ -279,7 +284,10 @@ class BimanualEnv:
             info["episode"]["reference_start"] = torch.from_numpy(self._reference_started[ids.cpu().numpy()])
             self._reset_envs(ids.cpu().numpy())
         rewards = {s: terms["r_total"][s][:, None] for s in SIDES}
-        return (self._observations(), rewards, dict.fromkeys(SIDES, terminated), dict.fromkeys(SIDES, truncated),
+        observations = self._observations()
+        if self._feedback is not None:
+            self._update_feedback()
+        return (observations, rewards, dict.fromkeys(SIDES, terminated), dict.fromkeys(SIDES, truncated),
                 info)
 
     @property
@@ -306,6 +314,21 @@ class BimanualEnv:
                                      *(np.asarray(torch.as_tensor(x)[rows].cpu()) for x in (self.physics.qpos,
                                                                                            self.physics.qvel)),
                                      self.targets[rows.cpu()].numpy(), actions.cpu().numpy())
+
+    def _object_feedback(self) -> ObjectFeedback:
+        if not self._residual_mode:
+            raise ArgumentError("EnvConfig", "object_feedback", "corrects the replayed reference: it needs "
+                                "action_mode='residual'")
+        slides = {side: getattr(self.scene, side).qpos_adr[:3] for side in SIDES}
+        axes = slide_axes(self.scene.model, self._initial_qpos[0], slides)
+        return ObjectFeedback(self.config.object_feedback, self.num_envs, axes, float(self.config.residual_scale[0]),
+                              self.device)
+
+    def _update_feedback(self) -> None:
+        pos, data = self.quantities()["obj_pos"], self.task_data
+        index = _both_sides(self.stages.tracking_index(data.track_length))
+        self._feedback.update(pos, self.initial_obj_pos, data.reference_pos, data.track_pos[self._rows, index],
+                              self._stage2_rows())
 
     def _object_guide_data(self) -> dict[str, Tensor]:
         """What the object controller needs per stacked row (2N): mass, inertia tensor (body frame), gravity, and
@@ -472,6 +495,8 @@ class BimanualEnv:
         self.feedforward_origin[ids] = 0
         self.metrics.reset(ids)  # no-op after `finish`; restart_from and reset need it
         self.residual[env_ids] = 0.0
+        if self._feedback is not None:
+            self._feedback.reset(ids)
         if frames is not None and frames.any():
             start = torch.as_tensor(frames, dtype=torch.long, device=self.device)
             self.stages.step[ids] = start  # in place: the fused kernel holds views of these tensors

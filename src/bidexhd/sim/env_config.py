@@ -8,6 +8,7 @@ from typing import Any, Literal, get_args, get_origin, get_type_hints
 
 from bidexhd.errors import ArgumentError
 from bidexhd.sim.metrics import DEFAULT_THRESHOLDS
+from bidexhd.sim.object_feedback import ObjectFeedbackConfig
 from bidexhd.sim.physics_assist import AssistConfig
 from bidexhd.sim.reference_config import ReferenceConfig
 from bidexhd.sim.reward import RewardConfig
@@ -43,6 +44,10 @@ class EnvConfig:
     built for it (a task without one gets no displacement)."""
     reference: ReferenceConfig = field(default_factory=ReferenceConfig)
     """Residual mode: how the reference hand trajectories are built (cached by task content)."""
+    object_feedback: ObjectFeedbackConfig = field(default_factory=ObjectFeedbackConfig)
+    """Residual mode, floating wrists (ours): a PI correction of the wrist slides along each object's position
+    error to its reference (sim/object_feedback.py); part of the controller, so evaluation runs it too. Off by
+    default."""
     reference_start_share: float = 0.0
     """Training only, any action mode: the share of resets that start at a random frame of the reference's
     approach or grasp segment (hands posed from the reference, objects at their start pose, the stage-1 clock at
@@ -158,10 +163,13 @@ def without_training_aids(config: EnvConfig, **changes: Any) -> EnvConfig:
 
 def action_label(config: EnvConfig) -> str:
     """The action mode as evaluation files name it: the mode, with "+feedforward" where `track_feedforward` changes
-    what the actions mean (the report then gives it no paper row), and "+grasps" where a residual (zero residual:
-    the replayed reference) follows searched grasps (`reference.grasp_search`), not the human's."""
-    grasps = config.action_mode == "residual" and config.reference.grasp_search.enabled
-    return config.action_mode + ("+feedforward" if config.track_feedforward else "") + ("+grasps" if grasps else "")
+    what the actions mean (the report then gives it no paper row), "+grasps" where a residual (zero residual:
+    the replayed reference) follows searched grasps (`reference.grasp_search`), not the human's, and "+feedback"
+    where the object feedback corrects it (`object_feedback`)."""
+    residual = config.action_mode == "residual"
+    grasps, feedback = residual and config.reference.grasp_search.enabled, residual and config.object_feedback.active
+    return (config.action_mode + ("+feedforward" if config.track_feedforward else "") + ("+grasps" if grasps else "")
+            + ("+feedback" if feedback else ""))
 
 
 # The paper's names of the term weights (Table 3), the fields they were before the named terms: run directories

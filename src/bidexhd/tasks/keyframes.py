@@ -1,14 +1,14 @@
 """Reference and end timesteps of a demonstration.
 
-Reference timestep (paper B.1): before grasping, the tool–object distance barely changes, so the
-reference is the first frame where the (smoothed) distance differs from its initial value by more
-than `reference_distance_change`. Ours, not the paper's: with `reference_contact_distance` set, that change
-only counts in frames where both hands touch their objects (a fingertip within that distance of the surface), since
-motion capture can move an object before any hand reaches it (GRAB's scissors slide 3 cm while both hands are
-still 5–15 cm away, which put the reference, and the grasp taken there, before the grasp). Fallbacks, in order, when that never happens (e.g. both objects
-move rigidly together): the first frame where either object rises more than `fallback_rise`, then
-`fallback_fraction` of the length. The end timestep is the last frame where either object still
-moves faster than `end_speed`. Which rule fired is recorded on the task.
+Reference timestep (paper B.1): before grasping, the tool–object distance barely changes, so the reference is the
+first frame where the (smoothed) distance differs from its initial value by more than `reference_distance_change`.
+Ours, not the paper's: with `reference_contact_distance` set, that change only counts in frames where both hands
+touch their objects (a fingertip within that distance of the surface), since motion capture can move an object
+before any hand reaches it (GRAB's scissors slide 3 cm while both hands are still 5–15 cm away, which put the
+reference, and the grasp taken there, before the grasp). Fallbacks, in order, when no frame changes (e.g. both
+objects move rigidly together): the first frame where either object rises more than `fallback_rise`, then
+`fallback_fraction` of the length. The end timestep is the last frame where either object still moves faster than
+`end_speed`. Which rule fired is recorded on the task.
 """
 
 from __future__ import annotations
