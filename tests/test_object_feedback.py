@@ -48,6 +48,10 @@ def test_the_feedback_is_a_clipped_pi_correction_on_each_sides_slide_axes():
     feedback.reset(torch.tensor([0, 1]))
     feedback.update(pos, start, reference, track, stage2)
     torch.testing.assert_close(feedback.actions[1, 1], torch.tensor([0.007 / 0.04, 0, 0]))
+    gated = ObjectFeedback(ObjectFeedbackConfig(gain=0.5, max_error=0.05), num_envs=2, axes=turned_axes(),
+                           slide_scale=0.04, device=torch.device("cpu"))
+    gated.update(pos, start, reference, track, stage2)  # right env 0 is 10 cm off: it has left the grasp
+    torch.testing.assert_close(gated.actions[:, 0], torch.tensor([[0.005 / 0.04, 0, 0], [0, 0, 0]]))
     policy = np.zeros((2, 22), np.float32)
     assert feedback.add_to("right", policy)[1, :3] == pytest.approx([0.175, 0, 0]) and not policy.any()
 

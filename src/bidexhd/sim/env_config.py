@@ -196,6 +196,8 @@ def apply_overrides(config: EnvConfig, overrides: Mapping[str, Any]) -> EnvConfi
             continue
         if current is None and "int" in str(declared):
             current = 0  # an unset optional count: coerce like an int
+        elif current is None and "float" in str(declared):
+            current = 0.0  # an unset optional distance: coerce like a float
         scalar = isinstance(current, int | float | str) and not isinstance(current, bool)
         value = type(current)(value) if scalar else value
         choices = _literal_choices(type(target), name)

@@ -4,7 +4,8 @@ tracking controller would: each control step the wrist slides get an offset, in 
 the hand along the object's position error, a proportional term plus an integral that removes a steady sag.
 
     error  = target − object position       (stage 2: the tracked frame x̂_t; stage 1: x̂_0, once the object is
-                                             `lift` above its start height, i.e. carried, and 0 before)
+                                             `lift` above its start height, i.e. carried, and 0 before; 0 where
+                                             it exceeds `max_error`: the object has left the grasp)
     I      ← clip(I + integral · error, ±limit)      (reset with the episode)
     offset = clip(gain · error + I, ±limit)          (world frame, onto each wrist's slide axes)
 
@@ -43,11 +44,16 @@ class ObjectFeedbackConfig:
     residual scale (the offset is a residual action of at most ±1)."""
     lift: float = 0.02
     """Stage 1: the feedback starts once the object is this far (m) above its start height (it is carried)."""
+    max_error: float | None = None
+    """No feedback on an object farther than this (m) from its target: it has left the grasp, and pulling the
+    hand toward its path would take the hand away from it. None: no such gate."""
 
     def __post_init__(self) -> None:
         for name in ("gain", "integral", "lift"):
             check_number(self, name, minimum=0)
         check_number(self, "limit", above=0)
+        if self.max_error is not None:
+            check_number(self, "max_error", above=0)
 
     @property
     def active(self) -> bool:
@@ -93,7 +99,11 @@ class ObjectFeedback:
         c = self.config
         carried = object_pos[:, 2] > initial_pos[:, 2] + c.lift
         target = torch.where(stage2[:, None], track_target, reference_pos)
-        error = torch.where((stage2 | carried)[:, None], target - object_pos, torch.zeros_like(object_pos))
+        error = target - object_pos
+        active = stage2 | carried
+        if c.max_error is not None:
+            active &= torch.linalg.vector_norm(error, dim=1) <= c.max_error
+        error = torch.where(active[:, None], error, torch.zeros_like(error))
         self.integral = (self.integral + c.integral * error).clamp(-c.limit, c.limit)
         offset = (c.gain * error + self.integral).clamp(-c.limit, c.limit)
         n = self.num_envs
