@@ -7,7 +7,8 @@
 # run, default 30), EXTRA (more train-teacher flags, e.g. "--env reference_start_share=0.5"), TAG (run-name suffix).
 # The best residual recipe so far (BENCHMARKS.md, session 15): EXTRA="--env reference.grasp_approach=preshape
 #   --env reference.grasp_search.enabled=true --env reward.scales.action=2.0 --init-std 0.2 --rollouts 32
-#   --checkpoint-interval 25".
+#   --checkpoint-interval 25". Session 16's best lvf teacher: --rollouts 64 --checkpoint-interval 12, plus
+#   --env object_feedback.gain=0.5 --env object_feedback.integral=0.2.
 set -euo pipefail
 taskset=$1 out=$2 results=$3 mode=$4
 shift 4
