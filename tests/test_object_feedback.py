@@ -13,7 +13,7 @@ from bidexhd.report.rows import BASELINE_ROWS
 from bidexhd.report.runs import Evaluation
 from bidexhd.sim.env_config import EnvConfig, action_label
 from bidexhd.sim.object_feedback import ObjectFeedback, ObjectFeedbackConfig
-from factories import assert_fused_matches_torch, knife_env
+from factories import assert_fused_matches_torch, fused_and_torch, knife_env
 
 
 def turned_axes() -> torch.Tensor:
@@ -78,12 +78,8 @@ def test_the_env_adds_the_feedback_to_the_residual_on_both_step_paths():
         assert moved > 10
     finally:
         env.close()
-    envs = [knife_env(2, fused_cpu_step=fused, **config) for fused in (True, False)]
-    try:
+    with fused_and_torch(lambda **changes: knife_env(2, **changes), **config) as envs:
         assert_fused_matches_torch(envs, steps=40, seed=3, generator_seed=1)
-    finally:
-        for e in envs:
-            e.close()
 
 
 def test_the_feedback_needs_the_residual_mode_and_is_named_in_the_action_label():
