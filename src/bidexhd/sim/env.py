@@ -26,7 +26,7 @@ from bidexhd.sim.fused_post_step import FusedPostStep
 from bidexhd.sim.fused_step import ACTION_MODES, joint_controls
 from bidexhd.sim.leap_constants import HAND_DOF, WRIST_DOF
 from bidexhd.sim.metrics import EpisodeMetrics
-from bidexhd.sim.object_feedback import ObjectFeedback, slide_axes
+from bidexhd.sim.object_feedback import SLIDES, ObjectFeedback, slide_axes
 from bidexhd.sim.object_guide import guide_wrench
 from bidexhd.sim.observation_layout import (
     FINGERTIP_SENSORS,
@@ -319,7 +319,7 @@ class BimanualEnv:
         if not self._residual_mode:
             raise ArgumentError("EnvConfig", "object_feedback", "corrects the replayed reference: it needs "
                                 "action_mode='residual'")
-        slides = {side: getattr(self.scene, side).qpos_adr[:3] for side in SIDES}
+        slides = {side: getattr(self.scene, side).qpos_adr[:SLIDES] for side in SIDES}
         axes = slide_axes(self.scene.model, self._initial_qpos[0], slides)
         return ObjectFeedback(self.config.object_feedback, self.num_envs, axes, float(self.config.residual_scale[0]),
                               self.device)
