@@ -2,7 +2,8 @@
 teachers"), with the share of the teachers' Train r2 each student keeps.
 
 Usage: .venv/bin/python benchmarks/summarise_students.py EVAL_JSON [EVAL_JSON ...]
-Each JSON is a `bidexhd evaluate` output: a teacher's (one group), a student's or a BC policy's (one category).
+Each JSON is a `bidexhd evaluate` output: a teacher's (one group), a student's or a BC policy's (one category), or a
+baseline's (`bidexhd evaluate --baseline hold|replay`, one group; the category's groups pool into one row).
 A cell is the unweighted mean over the category's tasks of one split, r1 / r2 at ε 0.1. The teachers' cell pools
 the tasks of every teacher of the category; the "kept" column is the policy's Train r2 over the teachers'.
 """
@@ -18,6 +19,8 @@ SPLITS = ("train", "test_comb", "test_new")
 
 
 def label(result: dict) -> str:
+    if result["policy"] == "baseline":
+        return f"{result['algo']} baseline"
     if result["policy"] == "teacher":
         return f"teachers ({result['algo'].upper()})"
     if result["policy"] == "student":
@@ -45,7 +48,8 @@ def main() -> None:
         rows = table[category].setdefault(label(result), {s: [] for s in SPLITS})
         for split in SPLITS:
             rows[split].extend(result["splits"][split]["tasks"])
-        points[category, label(result)].append(f"{result['iteration']} it., {result['env_steps']:,} steps")
+        trained = f"{result['iteration']} it., {result['env_steps']:,} steps" if result["policy"] != "baseline" else "–"
+        points[category, label(result)].append(trained)
     print("| category | policy | Train | Test Comb | Test New | Train r2 kept | trained |")
     print("|---|---|---|---|---|---|---|")
     for category in sorted(table):
@@ -53,9 +57,10 @@ def main() -> None:
         teacher_r2 = mean(teachers["train"], "r2@0.1") if teachers else None
         for name, rows in sorted(table[category].items(), key=lambda item: not item[0].startswith("teachers")):
             r2 = mean(rows["train"], "r2@0.1")
-            kept = "" if name.startswith("teachers") or not teacher_r2 or r2 is None else f"{r2 / teacher_r2:.0%}"
+            learned = not name.startswith("teachers") and not name.endswith("baseline")
+            kept = f"{r2 / teacher_r2:.0%}" if learned and teacher_r2 and r2 is not None else ""
             print(f"| {category} | {name} | {' | '.join(cell(rows[s]) for s in SPLITS)} | {kept} "
-                  f"| {'; '.join(points[category, name])} |")
+                  f"| {'; '.join(dict.fromkeys(points[category, name]))} |")
 
 
 if __name__ == "__main__":
