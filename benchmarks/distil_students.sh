@@ -5,7 +5,7 @@
 # Env: ITERATIONS (fixed iterations per training run; unset: run for MINUTES of wall time, stopped by SIGTERM,
 # which saves a final checkpoint), MINUTES (default 11), POINTS (cloud size, default 128), ENVS (default 32),
 # BC_ITERATIONS (default ITERATIONS), EPISODES (evaluation episodes per task, default 4), TEACHER_EVAL (default 1),
-# KS (the students' K values, default "5 0").
+# KS (the students' K values, default "5 0"), BC (1: also the BC baseline, the default; 0: students only).
 set -euo pipefail
 taskset=$1 category=$2 out=$3
 shift 3
@@ -24,18 +24,20 @@ for K in ${KS:-5 0}; do
     --out "$out/student-k$K"
 done
 groups=()
-for teacher in "$@"; do  # BC learns the same groups as the students
+[ "${BC:-1}" = 1 ] && for teacher in "$@"; do  # BC learns the same groups as the students
   groups+=(--group "$(.venv/bin/python -c "import json,sys; print(','.join(json.load(open(sys.argv[1]))['teacher']['group']))" "$teacher/config.json")")
 done
 [ -n "${ITERATIONS:-}" ] && iterations=(--iterations "${BC_ITERATIONS:-$ITERATIONS}")
-train .venv/bin/bidexhd train bc "${common[@]}" "${iterations[@]}" "${groups[@]}" --k-future 5 --out "$out/bc-k5"
+[ "${BC:-1}" = 1 ] && train .venv/bin/bidexhd train bc "${common[@]}" "${iterations[@]}" "${groups[@]}" --k-future 5 --out "$out/bc-k5"
 if [ "${TEACHER_EVAL:-1}" = 1 ]; then
   for teacher in "$@"; do
     .venv/bin/bidexhd evaluate --checkpoint "$teacher" --episodes "$episodes" --nthread 1 --no-progress \
       --out "$out/eval-teacher-$(basename "$teacher").json"
   done
 fi
-for run in $(for K in ${KS:-5 0}; do echo student-k$K; done) bc-k5; do
+runs=$(for K in ${KS:-5 0}; do echo student-k$K; done)
+[ "${BC:-1}" = 1 ] && runs="$runs bc-k5"
+for run in $runs; do
   .venv/bin/bidexhd evaluate --checkpoint "$out/$run" --episodes "$episodes" --nthread 1 --no-progress \
     --out "$out/eval-$run.json"
 done

@@ -85,6 +85,7 @@ class FakeAlgorithm:
         self.config, self.setup, self.rollouts = config, setup, config.rollouts
         self.env = self.view = FakeEnv()
         self.env_config, self.task_ids = EnvConfig(), ["task_a", "task_b"]
+        self.task_digests = {"task_a": "a1", "task_b": "b2"}
         self.net = torch.nn.Linear(3, 3)  # drawn from the seeded RNG
         self.optimizer = torch.optim.SGD(self.net.parameters(), lr=config.learning_rate)
         self.seen: list[torch.Tensor] = []

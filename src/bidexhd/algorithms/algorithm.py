@@ -47,6 +47,8 @@ class Algorithm(Protocol):
     """What `act`'s actions step: `env` or an adapter around it (the skrl teachers' per-hand views)."""
     env_config: EnvConfig
     task_ids: list[str]
+    task_digests: dict[str, str]
+    """{task_id: content digest} of `task_ids` (`tasks/fingerprint.py`): checkpoints refuse other versions of them."""
     rollouts: int
     """Control steps of every env per iteration."""
 

@@ -33,6 +33,7 @@ from bidexhd.algorithms.teacher_pool import TeacherPool, load_teacher_runs, shar
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.observation_layout import PROPRIO_SIZE
 from bidexhd.sim.student_observations import StudentObservations
+from bidexhd.tasks.fingerprint import task_digests
 from bidexhd.tasks.taskset import TaskSet
 
 EXTRA_COLUMNS = ("action_mse", "train_loss", "expert_share")
@@ -94,6 +95,7 @@ class DAgger:
         if not tasks:
             raise ValueError(f"{self.taskset_path}: the groups {self.covered} have no Train tasks")
         self.runs, self.task_ids, self.rollouts = runs, [t.task_id for t in tasks], config.rollouts
+        self.task_digests = task_digests(taskset, tasks)
         self.env_config = shared_env_config(runs, config.seed)
         self.env = self.view = BimanualEnv(taskset, config.num_envs, nthread=rank.rollout_threads(config.nthread),
                                            config=self.env_config, tasks=rank.rank_tasks(tasks, config.num_envs),

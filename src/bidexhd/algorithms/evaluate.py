@@ -50,7 +50,7 @@ from bidexhd.algorithms.teacher_config import TeacherConfig
 from bidexhd.algorithms.teacher_pool import TeacherPool, TeacherRun
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.env_config import action_label, without_training_aids
-from bidexhd.tasks.fingerprint import taskset_fingerprint
+from bidexhd.tasks.fingerprint import require_same_tasks, taskset_fingerprint
 from bidexhd.tasks.taskset import SPLITS, Task, TaskSet
 
 SCHEMA_VERSION = 1
@@ -67,7 +67,7 @@ def evaluate_teacher(path: Path, payload: dict[str, Any], *, taskset: str | Path
     loaded = TaskSet.load(taskset_path)
     require_run_tasks(path, payload, loaded, taskset_path, [tuple(config.group)])
     env_config = without_training_aids(config.env_config())  # the task's true initial state and physics, always
-    run = TeacherRun(str(path), path, config, payload["modules"])
+    run = TeacherRun.from_checkpoint(str(path), path, payload)
 
     def run_split(tasks: list[Task]) -> dict[str, Tensor]:
         env_config.seed = seed
@@ -103,11 +103,14 @@ def run_groups(payload: dict[str, Any]) -> list[tuple[str, str, str]]:
 
 def require_run_tasks(path: Path, payload: dict[str, Any], loaded: TaskSet, taskset_path: str,
                       groups: list[tuple[str, str, str]]) -> None:
-    """ValueError unless `loaded` holds (as valid tasks of the run's groups) every task the run trained on.
+    """ValueError unless `loaded` holds (as valid tasks of the run's groups) every task the run trained on, in the
+    version it trained on.
 
-    Checkpoints list their tasks ("tasks"); older ones: the run directory's config.json. Without either, the
-    task set must at least hold a task of the run's groups."""
-    present = {t.task_id for g in groups for t in loaded.select(g)}
+    Checkpoints list their tasks ("tasks") and their content digests ("task_digests", `tasks/fingerprint.py`);
+    older ones: the run directory's config.json, or no digests. Without a list, the task set must at least hold a
+    task of the run's groups."""
+    candidates = [t for g in groups for t in loaded.select(g)]
+    present = {t.task_id for t in candidates}
     trained = payload.get("tasks")
     config_file = run_directory(path) / "config.json"
     if trained is None and config_file.exists():
@@ -121,6 +124,7 @@ def require_run_tasks(path: Path, payload: dict[str, Any], loaded: TaskSet, task
         listed = ", ".join(map(str, missing[:3])) + (", …" if len(missing) > 3 else "")
         raise ValueError(f"{taskset_path}: lacks {what} checkpoint {path} trained on ({listed}); it trained on "
                          f"{policy_taskset(payload)}: evaluate on that task set or one holding these tasks")
+    require_same_tasks(str(path), payload.get("task_digests"), loaded, candidates, policy_taskset(payload))
 
 
 def evaluate_splits(tasks_by_split: dict[str, list[Task]], run_split: Callable[[list[Task]], dict[str, Tensor]],

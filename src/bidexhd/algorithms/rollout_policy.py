@@ -60,7 +60,7 @@ def teacher_rollout_policy(path: Path, payload: dict[str, Any], seed: int, label
     from bidexhd.algorithms.teacher_pool import TeacherPool, TeacherRun
 
     config = TeacherConfig.from_dict(payload["config"], str(path))
-    run = TeacherRun(str(path), path, config, payload["modules"])
+    run = TeacherRun.from_checkpoint(str(path), path, payload)
     return RolloutPolicy(f"teacher {config.algo} ({label})", "teacher",
                          without_training_aids(config.env_config(), seed=seed), config.taskset,
                          lambda env: TeacherPool([run], env).label)

@@ -102,7 +102,8 @@ class _Run:
         self.log = None
         if self.rank.is_main:
             write_run_config(setup.run_dir, algorithm.kind, config, asdict(algorithm.env_config),
-                             algorithm.task_ids, **algorithm.run_info(), world_size=self.rank.world_size)
+                             algorithm.task_ids, task_digests=algorithm.task_digests, **algorithm.run_info(),
+                             world_size=self.rank.world_size)
             # CPU seconds of this process (all its threads): on a shared machine a fairer clock than wall time
             self.log = RunLog(setup.run_dir, self.stats.keys, start=self.start,
                               extra=(*algorithm.columns, "cpu_s"), start_step=self.env_steps)
@@ -118,6 +119,7 @@ class _Run:
         a = self.algorithm
         return save_checkpoint(checkpoint_path(self.setup.run_dir, iteration), a.modules, policy=a.kind,
                                config=self.config.to_dict(), **a.checkpoint_fields(), tasks=a.task_ids,
+                               task_digests=a.task_digests,
                                iteration=iteration, env_steps=self.env_steps, wall_s=self.wall_s(), cpu_s=self.cpu_s(),
                                stats=self.stats.state_dict())
 

@@ -22,6 +22,7 @@ from bidexhd.algorithms.env_adapters import finite
 from bidexhd.algorithms.teacher_config import TeacherConfig
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.env_config import EnvConfig, without_training_aids
+from bidexhd.tasks.fingerprint import require_same_tasks
 
 _PRIVATE_FIELDS = ("seed",)  # the only EnvConfig field teachers may differ in
 
@@ -32,6 +33,13 @@ class TeacherRun:
     checkpoint: Path
     config: TeacherConfig
     modules: dict[str, Any]
+    task_digests: dict[str, str] | None = None
+    """The checkpoint's {task_id: content digest} of its Train tasks; None in checkpoints older than digests."""
+
+    @classmethod
+    def from_checkpoint(cls, run_dir: str, path: Path, payload: dict[str, Any]) -> TeacherRun:
+        return cls(str(run_dir), path, TeacherConfig.from_dict(payload["config"], str(path)), payload["modules"],
+                   payload.get("task_digests"))
 
 
 def load_teacher_runs(run_dirs: tuple[str, ...] | list[str]) -> list[TeacherRun]:
@@ -44,7 +52,7 @@ def load_teacher_runs(run_dirs: tuple[str, ...] | list[str]) -> list[TeacherRun]
         payload = load_checkpoint(path)
         if payload.get("policy", "teacher") != "teacher":
             raise ValueError(f"{run_dir}: field 'policy' is '{payload['policy']}', not a teacher checkpoint")
-        runs.append(TeacherRun(str(run_dir), path, TeacherConfig.from_dict(payload["config"]), payload["modules"]))
+        runs.append(TeacherRun.from_checkpoint(run_dir, path, payload))
     check_compatible(runs)
     return runs
 
@@ -81,6 +89,8 @@ class TeacherPool:
         missing = sorted(set(env_groups) - set(by_group))
         if missing:
             raise ValueError(f"no teacher for group(s) {missing}: pass a teacher run of each group the env runs")
+        for run in runs:
+            require_same_tasks(run.run_dir, run.task_digests, env.taskset, env.tasks, run.config.taskset)
         self.action_size, self.experts = env.action_size, []
         for group, run in by_group.items():
             rows = torch.tensor([i for i, g in enumerate(env_groups) if g == group], dtype=torch.long)

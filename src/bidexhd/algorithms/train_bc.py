@@ -26,6 +26,7 @@ from bidexhd.algorithms.student_run import category_groups, checkpoint_modules, 
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.observation_layout import PROPRIO_SIZE
 from bidexhd.sim.student_observations import StudentObservations
+from bidexhd.tasks.fingerprint import task_digests
 from bidexhd.tasks.taskset import TaskSet
 
 DATASET = "bc_dataset.npz"
@@ -47,6 +48,7 @@ class BehaviourCloning:
         if not tasks:
             raise ValueError(f"{config.taskset}: the groups {self.groups} have no Train tasks")
         self.env_config, self.task_ids, self.rollouts = config.env_config(), [t.task_id for t in tasks], config.rollouts
+        self.task_digests = task_digests(taskset, tasks)
         run_dir.mkdir(parents=True, exist_ok=True)
         if (run_dir / DATASET).exists():
             self.dataset = BCDataset.load(run_dir / DATASET)

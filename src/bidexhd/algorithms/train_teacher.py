@@ -26,6 +26,7 @@ from bidexhd.algorithms.runner import TrainResult, train
 from bidexhd.algorithms.skrl_writer import resume_skrl_writer
 from bidexhd.algorithms.teacher_config import TeacherConfig
 from bidexhd.sim.env import BimanualEnv
+from bidexhd.tasks.fingerprint import task_digests
 from bidexhd.tasks.taskset import TaskSet
 
 __all__ = ["SkrlTeacher", "TrainResult", "resume_config", "train_teacher"]
@@ -46,6 +47,7 @@ class SkrlTeacher:
         if not tasks:
             raise ValueError(f"group {config.group} has no Train tasks in {config.taskset}")
         self.env_config, self.task_ids, self.rollouts = config.env_config(), [t.task_id for t in tasks], config.rollouts
+        self.task_digests = task_digests(taskset, tasks)
         self.env = BimanualEnv(taskset, config.num_envs, nthread=rank.rollout_threads(config.nthread),
                                config=self.env_config, tasks=rank.rank_tasks(tasks, config.num_envs),
                                device=rank.device)
