@@ -330,9 +330,10 @@ def test_evaluation_config_never_starts_from_a_reference_state(monkeypatch):
     monkeypatch.setattr(policy_kinds, "resolve_checkpoint", lambda path: Path(path))
     monkeypatch.setattr(policy_kinds, "load_checkpoint", lambda path: {"config": config.to_dict(), "modules": {},
                                                                    "iteration": 1, "env_steps": 1})
-    monkeypatch.setattr(evaluate.TaskSet, "load", lambda path: taskset())
-    monkeypatch.setattr(evaluate, "TeacherRun", lambda *args: None)
-    cfg = dataclasses.replace(config, group=taskset().tasks[0].group)
+    loaded = taskset()  # before TaskSet.load is replaced: the first call loads the file
+    monkeypatch.setattr(evaluate.TaskSet, "load", lambda path: loaded)
+    monkeypatch.setattr(evaluate.TeacherRun, "from_checkpoint", lambda *args: None)
+    cfg = dataclasses.replace(config, group=loaded.tasks[0].group)
     monkeypatch.setattr(evaluate.TeacherConfig, "from_dict", classmethod(lambda cls, data: cfg))
     with pytest.raises(Stop):
         policy_kinds.evaluate_checkpoint("run", episodes=1)
