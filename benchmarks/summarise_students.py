@@ -3,7 +3,8 @@ teachers"), with the share of the teachers' Train r2 each student keeps.
 
 Usage: .venv/bin/python benchmarks/summarise_students.py EVAL_JSON [EVAL_JSON ...]
 Each JSON is a `bidexhd evaluate` output: a teacher's (one group), a student's or a BC policy's (one category), or a
-baseline's (`bidexhd evaluate --baseline hold|replay`, one group; the category's groups pool into one row).
+baseline's (`bidexhd evaluate --baseline hold|replay`, of one group or all: every task counts in its own category, and
+the category's groups pool into one row). Only categories with a learned policy or teacher get rows.
 A cell is the unweighted mean over the category's tasks of one split, r1 / r2 at ε 0.1. The teachers' cell pools
 the tasks of every teacher of the category; the "kept" column is the policy's Train r2 over the teachers'.
 """
@@ -44,15 +45,17 @@ def main() -> None:
     points: dict[tuple[str, str], list[str]] = defaultdict(list)
     for path in args.evaluations:
         result = json.loads(path.read_text())
-        category = result.get("category") or result["group"][0]
-        rows = table[category].setdefault(label(result), {s: [] for s in SPLITS})
-        for split in SPLITS:
-            rows[split].extend(result["splits"][split]["tasks"])
         trained = f"{result['iteration']} it., {result['env_steps']:,} steps" if result["policy"] != "baseline" else "–"
-        points[category, label(result)].append(trained)
+        for split in SPLITS:
+            for task in result["splits"][split]["tasks"]:  # by the task's own category: a baseline may span all
+                rows = table[task["group"][0]].setdefault(label(result), {s: [] for s in SPLITS})
+                rows[split].append(task)
+                if trained not in points[task["group"][0], label(result)]:
+                    points[task["group"][0], label(result)].append(trained)
+    learned_categories = {c for c, policies in table.items() if any(not n.endswith("baseline") for n in policies)}
     print("| category | policy | Train | Test Comb | Test New | Train r2 kept | trained |")
     print("|---|---|---|---|---|---|---|")
-    for category in sorted(table):
+    for category in sorted(learned_categories):
         teachers = next((rows for name, rows in table[category].items() if name.startswith("teachers")), None)
         teacher_r2 = mean(teachers["train"], "r2@0.1") if teachers else None
         for name, rows in sorted(table[category].items(), key=lambda item: not item[0].startswith("teachers")):
