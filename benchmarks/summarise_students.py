@@ -45,13 +45,14 @@ def main() -> None:
     points: dict[tuple[str, str], list[str]] = defaultdict(list)
     for path in args.evaluations:
         result = json.loads(path.read_text())
+        name = label(result)
         trained = f"{result['iteration']} it., {result['env_steps']:,} steps" if result["policy"] != "baseline" else "–"
         for split in SPLITS:
             for task in result["splits"][split]["tasks"]:  # by the task's own category: a baseline may span all
-                rows = table[task["group"][0]].setdefault(label(result), {s: [] for s in SPLITS})
-                rows[split].append(task)
-                if trained not in points[task["group"][0], label(result)]:
-                    points[task["group"][0], label(result)].append(trained)
+                category = task["group"][0]
+                table[category].setdefault(name, {s: [] for s in SPLITS})[split].append(task)
+                if trained not in points[category, name]:
+                    points[category, name].append(trained)
     learned_categories = {c for c, policies in table.items() if any(not n.endswith("baseline") for n in policies)}
     print("| category | policy | Train | Test Comb | Test New | Train r2 kept | trained |")
     print("|---|---|---|---|---|---|---|")
@@ -63,7 +64,7 @@ def main() -> None:
             learned = not name.startswith("teachers") and not name.endswith("baseline")
             kept = f"{r2 / teacher_r2:.0%}" if learned and teacher_r2 and r2 is not None else ""
             print(f"| {category} | {name} | {' | '.join(cell(rows[s]) for s in SPLITS)} | {kept} "
-                  f"| {'; '.join(dict.fromkeys(points[category, name]))} |")
+                  f"| {'; '.join(points[category, name])} |")
 
 
 if __name__ == "__main__":

@@ -62,19 +62,12 @@ def task_digests(taskset: TaskSet, tasks: list[Task]) -> dict[str, str]:
     return {t.task_id: task_digest(t) for t in tasks}
 
 
-def changed_tasks(trained: dict[str, str] | None, taskset: TaskSet, tasks: list[Task]) -> list[str]:
-    """Ids of `tasks` a run trained on (`trained`: its checkpoint's "task_digests") whose content is now different;
-    [] for runs written before checkpoints carried digests."""
-    if not trained:
-        return []
-    ours = task_digests(taskset, [t for t in tasks if t.task_id in trained])
-    return sorted(task_id for task_id, value in ours.items() if value != trained[task_id])
-
-
 def require_same_tasks(run: str, trained: dict[str, str] | None, taskset: TaskSet, tasks: list[Task],
                        trained_on: str) -> None:
-    """ValueError naming `run` if any of `tasks` it trained on has other content in `taskset` than it had then."""
-    changed = changed_tasks(trained, taskset, tasks)
+    """ValueError naming `run` if any of `tasks` it trained on (`trained`: its checkpoint's "task_digests") has other
+    content in `taskset` than it had then; runs written before checkpoints carried digests pass."""
+    ours = task_digests(taskset, [t for t in tasks if t.task_id in (trained or {})])
+    changed = sorted(task_id for task_id, value in ours.items() if value != trained[task_id])
     if changed:
         listed = ", ".join(changed[:3]) + (", …" if len(changed) > 3 else "")
         raise ValueError(f"{run}: {len(changed)} of its Train tasks ({listed}) differ from the versions it trained on "
