@@ -90,3 +90,83 @@ def test_the_early_terminations_are_one_definition():
     assert torch.equal(far, stage2 & (distance > 0.1))
     for i in range(n):
         assert fused_step._terminations_off_track(distance[i].item(), 0.1, stage2[i].item()) == far[i].item(), i
+
+
+def random_vectors(n: int, width: int, seed: int) -> torch.Tensor:
+    return torch.randn(n, width, generator=torch.Generator().manual_seed(seed))
+
+
+def unit_quaternions(n: int, seed: int) -> torch.Tensor:
+    q = random_vectors(n, 4, seed)
+    return q / torch.linalg.vector_norm(q, dim=1, keepdim=True)
+
+
+def test_the_vector_maths_is_one_definition_and_right():
+    """distance, rotation angle, posed point and joint scaling: torch batch against compiled row, and each against
+    an independent definition (torch's norm, MuJoCo's quaternion maths)."""
+    import mujoco
+
+    from bidexhd.sim import vector_math
+
+    n = 200
+    a, b, v = random_vectors(n, 3, 1), random_vectors(n, 3, 2), random_vectors(n, 3, 3)
+    qa, qb = unit_quaternions(n, 4), unit_quaternions(n, 5)
+    d = vector_math.distances(a, b)
+    torch.testing.assert_close(d, torch.linalg.vector_norm(a - b, dim=1))
+    angle = vector_math.rotation_angles(qa, qb)
+    posed = vector_math.posed_points(a, qa, v)
+    for i in range(n):
+        row = [float(x) for x in (*a[i], *b[i])]
+        assert fused_step._distance(*row) == pytest.approx(d[i].item(), rel=1e-5)
+        quats = [float(x) for x in (*qa[i], *qb[i])]
+        assert fused_step._rotation_angle(*quats) == pytest.approx(angle[i].item(), rel=1e-4, abs=1e-5)
+        relative = np.empty(4)
+        mujoco.mju_negQuat(relative, qa[i].double().numpy())
+        mujoco.mju_mulQuat(relative, relative, qb[i].double().numpy())
+        velocity = np.empty(3)
+        mujoco.mju_quat2Vel(velocity, relative, 1.0)  # axis × angle of the relative rotation, the short way round
+        assert angle[i].item() == pytest.approx(np.linalg.norm(velocity), rel=1e-4, abs=1e-5)
+        rotated = np.empty(3)
+        mujoco.mju_rotVecQuat(rotated, v[i].double().numpy(), qa[i].double().numpy())
+        np.testing.assert_allclose(posed[i].numpy(), a[i].numpy() + rotated, rtol=1e-5, atol=1e-5)
+        point = fused_step._posed_point(*(float(x) for x in (*a[i], *qa[i], *v[i])))
+        np.testing.assert_allclose(point, posed[i].numpy(), rtol=1e-5, atol=1e-5)
+    low, span = torch.tensor([-1.0, 0.0, 0.5]), torch.tensor([2.0, 1.0, 0.25])
+    assert vector_math.scaled_joint(low, low, span).tolist() == [-1.0] * 3
+    assert vector_math.scaled_joint(low + span, low, span).tolist() == [1.0] * 3
+    assert fused_step._scaled_joint(0.625, 0.5, 0.25) == 0.0
+
+
+@pytest.mark.parametrize("include_targets", [False, True])
+def test_the_observation_row_is_one_definition(include_targets):
+    """observations.write_observation on every row at once (torch) and compiled row by row give equal rows, and the
+    blocks land where observation_layout puts them."""
+    from bidexhd.sim import observation_layout as layout
+    from bidexhd.sim.observations import quantity_views, write_observation
+
+    rows, objects = 6, 5
+    q = random_vectors(rows, layout.QUANTITY_SIZE, 7)
+    onehot = torch.nn.functional.one_hot(torch.tensor([0, 3, 1, 4, 2, 0]), objects).float()
+    prev_action, aim = random_vectors(rows, layout.JOINTS, 8), random_vectors(rows, 3, 9)
+    stage2 = torch.tensor([True, False, True, False, False, True])
+    size = layout.size(layout.policy_layout(objects, include_targets))
+    batched = torch.full((rows, size), np.nan)
+    write_observation(batched, slice(None), q, onehot, prev_action, aim, stage2, include_targets)
+    compiled = np.full((rows, size), np.nan, np.float32)
+    for row in range(rows):
+        fused_step._write_observation(compiled, row, q.numpy(), onehot.numpy(), prev_action.numpy(), aim.numpy(),
+                                      stage2.numpy(), include_targets)
+    assert torch.equal(batched, torch.from_numpy(compiled))
+    starts = layout.offsets(layout.policy_layout(objects, include_targets))
+    views = quantity_views(q)
+    assert torch.equal(batched[:, starts["joint_vel"] : starts["joint_vel"] + layout.JOINTS], views["joint_vel"])
+    assert torch.equal(batched[:, starts["obj_id"] : starts["obj_id"] + objects], onehot)
+    assert torch.equal(batched[:, starts["prev_action"] : starts["prev_action"] + layout.JOINTS], prev_action)
+    if include_targets:
+        targets = batched[:, starts["targets"] :]
+        offsets = layout.TARGET_OFFSETS
+        torch.testing.assert_close(targets[:, offsets["centre_minus_tips"] + 3 : offsets["centre_minus_tips"] + 6],
+                                   views["centre"] - views["fingertips"][:, 1])
+        torch.testing.assert_close(targets[:, offsets["reference_minus_object"] : offsets["stage2"]],
+                                   aim - views["obj_pos"])
+        assert targets[:, offsets["stage2"]].tolist() == stage2.float().tolist()

@@ -46,9 +46,11 @@ def test_the_student_row_starts_with_the_teachers_proprioception():
     assert size(student) == PROPRIO_SIZE + 3 * 5 + 3 * 64
 
 
-def test_the_fused_kernel_reads_its_offsets_from_the_layout():
-    assert fused_step.JOINTS == JOINTS and size(FIXED_BLOCKS) == fused_step.CENTRE_START
-    assert (fused_step.T_PALM, fused_step.T_TIPS, fused_step.T_REFERENCE, fused_step.T_STAGE2) == (0, 3, 15, 18)
+def test_the_fused_kernel_and_the_observation_rows_read_their_offsets_from_the_layout():
+    from bidexhd.sim import observations
+
+    assert fused_step.JOINTS == JOINTS and size(FIXED_BLOCKS) == fused_step.CENTRE == observations.FIXED
+    assert (observations.T_PALM, observations.T_TIPS, observations.T_REFERENCE, observations.T_STAGE2) == (0, 3, 15, 18)
 
 
 def test_the_env_and_the_skrl_views_size_their_rows_from_the_layout():

@@ -5,7 +5,8 @@ import pytest
 import torch
 from scipy.spatial.transform import Rotation
 
-from bidexhd.sim.reward import RewardConfig, RewardScales, quat_angle, side_reward
+from bidexhd.sim.reward import RewardConfig, RewardScales, side_reward
+from bidexhd.sim.vector_math import rotation_angles
 
 DEVICES = ["cpu", pytest.param("cuda", marks=pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA"))]
 Q90Z = (math.cos(math.pi / 4), 0.0, 0.0, math.sin(math.pi / 4))  # 90° about z, w-x-y-z
@@ -174,19 +175,19 @@ def test_quaternion_distance_options():
 
 def test_quat_angle_known_values():
     identity = t((1, 0, 0, 0))
-    assert quat_angle(identity, t(Q90Z)).item() == pytest.approx(math.pi / 2)
-    assert quat_angle(identity, t((0, 1, 0, 0))).item() == pytest.approx(math.pi)  # 180° about x
-    assert quat_angle(t(Q90Z), -t(Q90Z)).item() == pytest.approx(0.0, abs=1e-12)  # q and −q: same rotation
-    assert quat_angle(identity, 3 * t(Q90Z)).item() == pytest.approx(math.pi / 2)  # scale does not matter
+    assert rotation_angles(identity, t(Q90Z)).item() == pytest.approx(math.pi / 2)
+    assert rotation_angles(identity, t((0, 1, 0, 0))).item() == pytest.approx(math.pi)  # 180° about x
+    assert rotation_angles(t(Q90Z), -t(Q90Z)).item() == pytest.approx(0.0, abs=1e-12)  # q and −q: same rotation
+    assert rotation_angles(identity, 3 * t(Q90Z)).item() == pytest.approx(math.pi / 2)  # scale does not matter
     small = torch.tensor([[math.cos(5e-4), math.sin(5e-4), 0, 0]], dtype=torch.float32)
-    assert quat_angle(torch.tensor([[1.0, 0, 0, 0]]), small).item() == pytest.approx(1e-3, rel=1e-4)
+    assert rotation_angles(torch.tensor([[1.0, 0, 0, 0]]), small).item() == pytest.approx(1e-3, rel=1e-4)
 
 
 def test_quat_angle_matches_scipy_on_random_rotations():
     r1, r2 = Rotation.random(64, random_state=0), Rotation.random(64, random_state=1)
     wxyz = lambda r: torch.from_numpy(np.roll(r.as_quat(), 1, axis=-1))  # noqa: E731
     expected = (r1.inv() * r2).magnitude()
-    np.testing.assert_allclose(quat_angle(wxyz(r1), wxyz(r2)).numpy(), expected, atol=1e-10)
+    np.testing.assert_allclose(rotation_angles(wxyz(r1), wxyz(r2)).numpy(), expected, atol=1e-10)
 
 
 def test_no_nan_when_the_object_starts_at_its_reference():

@@ -5,10 +5,12 @@ once: torch runs it on batched tensors with the bindings below, and `fused_step.
 code for one row with numba, the primitives rebound to scalar ones. Written so: the reward terms (`reward.TERMS`)
 and their gates and masks (`reward.reward_inputs`), the stage machine and its clocks (`stages.stage_transition`,
 `raw_tracking_index`, `tracking_index`, `reference_frame`), the metrics' per-threshold clocks
-(`metrics.threshold_clock`, `commit_index`) and the early terminations (sim/terminations.py).
+(`metrics.threshold_clock`, `commit_index`), the early terminations (sim/terminations.py), the vector maths of the
+state read and the distances (sim/vector_math.py) and the observation row (`observations.write_observation`).
 
 Conditionals on tensors are `where`, never `and` / `or` / `if`; an `if` on a configuration number (the same for
-every row) is fine.
+every row) is fine. A function that writes rows takes `row`: an int in the kernel, `slice(None)` (every row) in
+torch, so `out[row, a:b] = x[row, c:d]` means the same in both.
 """
 
 from __future__ import annotations
@@ -36,6 +38,14 @@ def cos(x):
 
 def sqrt(x):
     return torch.sqrt(x)
+
+
+def atan2(y, x):
+    return torch.atan2(y, x)
+
+
+def absolute(x):
+    return torch.abs(x)
 
 
 def where(condition, x, y):

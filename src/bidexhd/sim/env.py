@@ -29,15 +29,15 @@ from bidexhd.sim.metrics import EpisodeMetrics
 from bidexhd.sim.object_feedback import SLIDES, ObjectFeedback, slide_axes
 from bidexhd.sim.object_guide import guide_wrench
 from bidexhd.sim.observation_layout import (
-    FINGERTIP_SENSORS,
     JOINTS,
-    NUM_TIPS,
+    REFERENCE_SIZE,
     SENSOR_BLOCKS,
+    SENSOR_OFFSETS,
     critic_layout,
     policy_layout,
 )
 from bidexhd.sim.observation_layout import size as layout_size
-from bidexhd.sim.observations import side_observation
+from bidexhd.sim.observations import quantity_views, write_observation
 from bidexhd.sim.physics import BatchedPhysics
 from bidexhd.sim.reference_hands import ReferenceHands, reference_hands
 from bidexhd.sim.reference_tensors import (
@@ -54,7 +54,7 @@ from bidexhd.sim.stages import StageTracker, tracking_frequency
 from bidexhd.sim.switch_starts import SwitchStatePool
 from bidexhd.sim.task_tensors import SIDES, build_task_tensors, object_identifiers
 from bidexhd.sim.terminations import object_lost, off_track
-from bidexhd.sim.torch_rotations import quat_rotate
+from bidexhd.sim.vector_math import distances, posed_points, scaled_joint
 from bidexhd.sim.wrist_chart import identity_charts, with_charts
 from bidexhd.tasks.taskset import Task, TaskSet
 from bidexhd.utils.config_checks import require_count
@@ -157,7 +157,7 @@ class BimanualEnv:
                                              self.scene.model.nv, 2 * ACTION_SIZE, 2 * ACTION_SIZE)
                              if self.config.switch_start_share > 0 else None)
         self._was_tracking = np.zeros(num_envs, np.bool_)
-        self._onehot = torch.nn.functional.one_hot(self.task_data.identifier, self.config.max_objects).float()
+        self.onehot = torch.nn.functional.one_hot(self.task_data.identifier, self.config.max_objects).float()
         self.layout = policy_layout(self.config.max_objects, self.config.include_targets, residual)
         self.observation_size = layout_size(self.layout)
         self.critic_size = layout_size(critic_layout(self.config.max_objects, self.config.include_targets, residual))
@@ -534,20 +534,16 @@ class BimanualEnv:
         # numpy views (cpu) or torch views of the device arrays (warp): as_tensor copies neither
         qpos, qvel, sensors = (torch.as_tensor(x).to(self.device, torch.float32)
                                for x in (self.physics.qpos, self.physics.qvel, self.physics.sensordata))
-        joints = self._stack(qpos[:, self._qpos_index])
-        out = {"joint_pos_scaled": 2.0 * (joints - self._low_rows) / self._span_rows - 1.0,
-               "joint_vel": self._stack(qvel[:, self._dof_index]) * self.config.velocity_scale}
         values = self._stack(sensors[:, self._sensor_index])
-        start = 0
-        for name, size in SENSOR_BLOCKS:
-            out[name] = values[:, start : start + size]
-            start += size
-        out["fingertips"] = values[:, FINGERTIP_SENSORS].reshape(-1, NUM_TIPS, 3)
         grasp_local = (self.task_data.grasp_centre_local if self.config.reward.use_grasp_centre
                        else self.task_data.geometric_centre_local)
-        out["centre"] = out["obj_pos"] + quat_rotate(out["obj_quat"], grasp_local)
-        self._quantities = out
-        return out
+        pos, quat = (values[:, SENSOR_OFFSETS[name] : SENSOR_OFFSETS[name] + width] for name, width in SENSOR_BLOCKS
+                     if name in ("obj_pos", "obj_quat"))
+        self._quantities = quantity_views(torch.cat(
+            (scaled_joint(self._stack(qpos[:, self._qpos_index]), self._low_rows, self._span_rows),
+             self._stack(qvel[:, self._dof_index]) * self.config.velocity_scale, values,
+             posed_points(pos, quat, grasp_local)), dim=1))
+        return self._quantities
 
     def _post_step(self, blown: np.ndarray | Tensor) -> tuple[dict[str, dict[str, Tensor]], Tensor, Tensor, bool]:
         """After the physics: advance the episode clock, stages and metrics, score the reward; (reward terms by
@@ -569,7 +565,7 @@ class BimanualEnv:
 
     def _rewards(self, q: dict[str, Tensor]) -> dict[str, Tensor]:
         data, n = self.task_data, self.num_envs
-        reference_distance = torch.linalg.vector_norm(q["obj_pos"] - data.reference_pos, dim=1)
+        reference_distance = distances(q["obj_pos"], data.reference_pos)
         within = reference_distance <= self.config.reward.eps_succ
         self.stages.update(within[:n] & within[n:])
         index = _both_sides(self.stages.tracking_index(data.track_length))
@@ -592,8 +588,7 @@ class BimanualEnv:
             return torch.zeros(self.num_envs, dtype=torch.bool, device=self.device)
         index = _both_sides(self.stages.tracking_index(self.task_data.track_length))
         target = self.task_data.track_pos[self._rows, index]
-        far = off_track(torch.linalg.vector_norm(self._quantities["obj_pos"] - target, dim=1), limit,
-                        self._stage2_rows())
+        far = off_track(distances(self._quantities["obj_pos"], target), limit, self._stage2_rows())
         return far[: self.num_envs] | far[self.num_envs :]
 
     def _fell(self) -> Tensor:
@@ -607,19 +602,18 @@ class BimanualEnv:
         if self._fused is not None:
             return self._split(self._fused.current_observations())
         q = self._quantities or self._read()
-        extra = {}
-        if self.config.include_targets:
-            index = _both_sides(self.stages.tracking_index(self.task_data.track_length))
-            stage2 = self._stage2_rows()
-            tracked = self.task_data.track_pos[self._rows, index]
-            extra = {"grasp_centre": q["centre"], "stage2": stage2,
-                     "reference": torch.where(stage2[:, None], tracked, self.task_data.reference_pos)}
+        obs = torch.empty((2 * self.num_envs, self.observation_size), device=self.device)
+        index = _both_sides(self.stages.tracking_index(self.task_data.track_length))
+        stage2 = self._stage2_rows()
+        aim = torch.where(stage2[:, None], self.task_data.track_pos[self._rows, index], self.task_data.reference_pos)
+        write_observation(obs, slice(None), q["matrix"], self.onehot, self.prev_action, aim, stage2,
+                          self.config.include_targets)
         if self._residual_mode:
             st = self.stages
-            scaled = [2.0 * (reference_joints(self.reference, st.step, st.reach_step, st.stage2, ahead)
-                             - self._low_rows) / self._span_rows - 1.0 for ahead in (0, 1)]
-            extra["reference_joints"] = torch.cat(scaled, dim=1)
-        return self._split(side_observation(q, self._onehot, self.prev_action, **extra))
+            obs[:, -REFERENCE_SIZE:] = torch.cat(
+                [scaled_joint(reference_joints(self.reference, st.step, st.reach_step, st.stage2, ahead),
+                              self._low_rows, self._span_rows) for ahead in (0, 1)], dim=1)
+        return self._split(obs)
 
 
 def _both_sides(per_env: Tensor) -> Tensor:

@@ -13,7 +13,8 @@ import torch
 from torch import Tensor
 
 from bidexhd.sim import fused_step as kernel
-from bidexhd.sim.observation_layout import FINGERTIP_SENSORS, NUM_TIPS, SENSOR_BLOCKS
+from bidexhd.sim.observation_layout import QUANTITY_SIZE
+from bidexhd.sim.observations import quantity_views
 
 
 class FusedPostStep:
@@ -30,7 +31,7 @@ class FusedPostStep:
             reference_quat=data.reference_quat.numpy(), track_pos=data.track_pos.numpy(),
             track_quat=data.track_quat.numpy(),
             track_length=data.track_length.numpy(), frequency=data.tracking_frequency.numpy(),
-            identifier=data.identifier.numpy(), initial_pos=env.initial_obj_pos.numpy())
+            onehot=env.onehot.numpy(), initial_pos=env.initial_obj_pos.numpy())
         self.stages = kernel.StageArrays(**env.stages.numpy_views())
         self.metrics = kernel.MetricArrays(**env.metrics.numpy_views())
         if env.reference is not None:
@@ -54,7 +55,7 @@ class FusedPostStep:
         truncated (N, 1) bool, whether any episode ends; with `advance` False only the observations are
         refreshed (the rest is then not meaningful)."""
         rows, size, n = self._shapes
-        out = kernel.Outputs(np.empty((rows, kernel.QUANTITY_SIZE), np.float32), np.empty((rows, size), np.float32),
+        out = kernel.Outputs(np.empty((rows, QUANTITY_SIZE), np.float32), np.empty((rows, size), np.float32),
                              np.zeros((2, len(kernel.TERM_KEYS), n), np.float32), np.zeros((n, 1), np.bool_),
                              np.zeros((n, 1), np.bool_))
         env = self.env
@@ -77,16 +78,7 @@ class FusedPostStep:
     def quantities(self) -> dict[str, Tensor]:
         """The current quantities in BimanualEnv._read's keys and shapes (views, no copies)."""
         self.current_observations()
-        q = torch.from_numpy(self._quantities)
-        out = {"joint_pos_scaled": q[:, : kernel.JOINTS], "joint_vel": q[:, kernel.JOINTS : 2 * kernel.JOINTS]}
-        start = kernel.SENSOR_START
-        for name, size in SENSOR_BLOCKS:
-            out[name] = q[:, start : start + size]
-            start += size
-        tips = kernel.SENSOR_START + FINGERTIP_SENSORS.start
-        out["fingertips"] = q[:, tips : tips + 3 * NUM_TIPS].reshape(-1, NUM_TIPS, 3)
-        out["centre"] = q[:, kernel.CENTRE_START : kernel.CENTRE_START + 3]
-        return out
+        return quantity_views(torch.from_numpy(self._quantities))
 
     def invalidate(self) -> None:
         """Some envs were restarted: the cached observations no longer hold."""

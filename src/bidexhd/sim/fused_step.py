@@ -12,12 +12,13 @@ primitives of sim/elementwise.py rebound to scalar ones):
 - the stage machine and its clocks (`stages.stage_transition`, `raw_tracking_index`, `tracking_index`,
   `reference_frame`);
 - the metrics' per-threshold clocks (`metrics.threshold_clock`, `commit_index`);
-- the early terminations (sim/terminations.py).
-Still written here again as scalar loops: the state read, the distances and the observations. The torch code
-(`BimanualEnv._read`, `reward.side_reward`, `observations.side_observation`) stays their definition (it runs on the
-Warp backend and with `EnvConfig.fused_cpu_step=False`), and tests/test_fused_step.py asserts that both give the
-same observations, rewards, stages, terminations and metrics, step by step, on real tasks and on every ablation
-switch.
+- the early terminations (sim/terminations.py);
+- the vector maths of the state read and of every distance and angle (sim/vector_math.py);
+- the observation rows (`observations.write_observation`).
+What is left here is the loop over the envs and where each row's inputs sit in the physics' arrays. The torch path
+(`BimanualEnv._read`, `reward.side_reward`, `BimanualEnv._observations`) runs on the Warp backend and with
+`EnvConfig.fused_cpu_step=False`; tests/test_fused_step.py steps both side by side on real tasks and every ablation
+switch, and tests/test_elementwise.py compares each shared function, torch batch against compiled row.
 
 Rows follow the env's stacking: row i is env i's left hand, row N + i its right hand.
 """
@@ -33,37 +34,35 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from bidexhd.sim import elementwise, leap_constants, metrics, observation_layout, reward, stages, terminations
+from bidexhd.sim import (
+    elementwise,
+    leap_constants,
+    metrics,
+    observation_layout,
+    observations,
+    reward,
+    stages,
+    terminations,
+    vector_math,
+)
 from bidexhd.sim.observation_layout import (
-    FIXED_BLOCKS,
     JOINTS,
     NUM_TIPS,
+    QUANTITY_OFFSETS,
     REFERENCE_SIZE,
     SENSOR_BLOCKS,
-    SENSOR_OFFSETS,
-    TARGET_OFFSETS,
-    TARGET_SIZE,
-    size,
 )
 from bidexhd.sim.reward import TERM_KEYS, TERMS, KernelParams
 
 # Every offset below comes from observation_layout and every reward term from reward.TERMS. numba compiles them in
 # as constants and its cache keys on this file only: `_drop_stale_cache` (end of the file) empties it when one of
 # those modules changes.
-SENSORS = size(SENSOR_BLOCKS)
-# offsets inside a side's sensor block (the tips follow each other)
-PALM, TIPS = SENSOR_OFFSETS["palm_pos"], SENSOR_OFFSETS["tip0_pos"]
-OBJ_POS, OBJ_QUAT = SENSOR_OFFSETS["obj_pos"], SENSOR_OFFSETS["obj_quat"]
-QUAT_SIZE = dict(SENSOR_BLOCKS)["obj_quat"]
+SENSORS = observation_layout.size(SENSOR_BLOCKS)
 WRIST_DOF = leap_constants.WRIST_DOF
-# columns of a quantities row: scaled joints | joint velocities | the sensor blocks | the (grasp) centre
-QUANTITY_SIZE = 2 * JOINTS + SENSORS + 3
-SENSOR_START, CENTRE_START = 2 * JOINTS, 2 * JOINTS + SENSORS
-# `_observe_row` copies a quantities row's joints and sensors as the observation's fixed blocks in one run
-assert size(FIXED_BLOCKS) == CENTRE_START, "observation_layout.FIXED_BLOCKS no longer mirrors the sensor order"
-# offsets inside the targets block
-T_PALM, T_TIPS = TARGET_OFFSETS["centre_minus_palm"], TARGET_OFFSETS["centre_minus_tips"]
-T_REFERENCE, T_STAGE2 = TARGET_OFFSETS["reference_minus_object"], TARGET_OFFSETS["stage2"]
+# columns of a state-read row (observation_layout.QUANTITY_BLOCKS); the sensors follow each other, as read
+SENSOR_START, CENTRE = QUANTITY_OFFSETS["palm_pos"], QUANTITY_OFFSETS["centre"]
+PALM, TIPS = QUANTITY_OFFSETS["palm_pos"], QUANTITY_OFFSETS["tip0_pos"]
+OBJ_POS, OBJ_QUAT = QUANTITY_OFFSETS["obj_pos"], QUANTITY_OFFSETS["obj_quat"]
 # the output rows of the reward: every term of reward.TERMS, then r_align and r_total
 NUM_TERMS = len(TERMS)
 ALIGN_ROW, TOTAL_ROW = TERM_KEYS.index("r_align"), TERM_KEYS.index("r_total")
@@ -99,14 +98,14 @@ class Layout(NamedTuple):
 
 
 class TaskArrays(NamedTuple):
-    centre_local: np.ndarray  # (2N, 3) grasp or geometric centre in the object frame
+    centre_local: np.ndarray  # (2N, 3) float32 grasp or geometric centre in the object frame
     reference_pos: np.ndarray  # (2N, 3)
     reference_quat: np.ndarray  # (2N, 4)
     track_pos: np.ndarray  # (2N, L, 3)
     track_quat: np.ndarray  # (2N, L, 4)
     track_length: np.ndarray  # (N,) int64
     frequency: np.ndarray  # (N,) int64
-    identifier: np.ndarray  # (2N,) int64
+    onehot: np.ndarray  # (2N, max_objects) float32: the one-hot object identifiers
     initial_pos: np.ndarray  # (2N, 3) the object's position at reset
 
 
@@ -190,8 +189,18 @@ def _sqrt(x):
     return math.sqrt(x)
 
 
+@numba.njit(cache=True, inline="always")
+def _atan2(y, x):
+    return math.atan2(y, x)
+
+
+@numba.njit(cache=True, inline="always")
+def _absolute(x):
+    return abs(x)
+
+
 SCALAR_PRIMITIVES = {"maximum": _maximum, "minimum": _minimum, "exp": _exp, "cos": _cos, "sqrt": _sqrt,
-                     "where": _where}
+                     "atan2": _atan2, "absolute": _absolute, "where": _where}
 """The scalar bindings of sim/elementwise.py's primitives (its torch ones work on batches)."""
 assert set(SCALAR_PRIMITIVES) == {name for name in dir(elementwise) if not name.startswith("_")} - {
     "annotations", "torch"}, "every primitive of sim/elementwise.py needs a scalar binding here"
@@ -213,6 +222,11 @@ _commit_index = _scalar_version(metrics.commit_index)
 _reward_inputs = _scalar_version(reward.reward_inputs)
 _object_lost = _scalar_version(terminations.object_lost)
 _terminations_off_track = _scalar_version(terminations.off_track)
+_distance = _scalar_version(vector_math.distance)
+_rotation_angle = _scalar_version(vector_math.rotation_angle)
+_posed_point = _scalar_version(vector_math.posed_point)
+_scaled_joint = _scalar_version(vector_math.scaled_joint)
+_write_observation = _scalar_version(observations.write_observation)
 
 
 def _compile_term_values():
@@ -256,62 +270,41 @@ def joint_controls(left, right, previous, low, span, smoothing, mode, delta_scal
             ctrl[i, actuators[c]] = target
 
 
-@numba.njit(cache=True, inline="always")
-def _distance(a0: float, a1: float, a2: float, b0: float, b1: float, b2: float) -> float:
-    return math.sqrt((a0 - b0) ** 2 + (a1 - b1) ** 2 + (a2 - b2) ** 2)
-
-
 @numba.njit(cache=True)
 def _read_row(state, sensors, env, side, lay, task, row, out_q, scale):
     """Scaled joints, velocities, sensors and the posed centre of one row into out_q[row]."""
     for j in range(JOINTS):
         c = side * JOINTS + j
-        out_q[row, j] = 2.0 * (state[env, lay.qpos_cols[c]] - lay.low[c]) / lay.span[c] - 1.0
+        out_q[row, j] = _scaled_joint(state[env, lay.qpos_cols[c]], lay.low[c], lay.span[c])
         out_q[row, JOINTS + j] = state[env, lay.qvel_cols[c]] * scale
     for k in range(SENSORS):
         out_q[row, SENSOR_START + k] = sensors[env, lay.sensor_cols[side * SENSORS + k]]
-    o, q = SENSOR_START + OBJ_POS, SENSOR_START + OBJ_QUAT
-    w, x, y, z = out_q[row, q], out_q[row, q + 1], out_q[row, q + 2], out_q[row, q + 3]
-    v0, v1, v2 = task.centre_local[row, 0], task.centre_local[row, 1], task.centre_local[row, 2]
-    # q·v·q* as v + w t + xyz × t with t = 2 xyz × v (torch_rotations.quat_rotate)
-    t0, t1, t2 = 2.0 * (y * v2 - z * v1), 2.0 * (z * v0 - x * v2), 2.0 * (x * v1 - y * v0)
-    out_q[row, CENTRE_START] = out_q[row, o] + v0 + w * t0 + (y * t2 - z * t1)
-    out_q[row, CENTRE_START + 1] = out_q[row, o + 1] + v1 + w * t1 + (z * t0 - x * t2)
-    out_q[row, CENTRE_START + 2] = out_q[row, o + 2] + v2 + w * t2 + (x * t1 - y * t0)
-
-
-@numba.njit(cache=True)
-def _quat_angle(qa, qb) -> float:
-    """Geodesic angle between two w-x-y-z quaternions (reward.quat_angle)."""
-    w = qa[0] * qb[0] + qa[1] * qb[1] + qa[2] * qb[2] + qa[3] * qb[3]
-    c0 = qa[2] * qb[3] - qa[3] * qb[2]
-    c1 = qa[3] * qb[1] - qa[1] * qb[3]
-    c2 = qa[1] * qb[2] - qa[2] * qb[1]
-    v0 = qa[0] * qb[1] - qb[0] * qa[1] - c0
-    v1 = qa[0] * qb[2] - qb[0] * qa[2] - c1
-    v2 = qa[0] * qb[3] - qb[0] * qa[3] - c2
-    return 2.0 * math.atan2(math.sqrt(v0 * v0 + v1 * v1 + v2 * v2), abs(w))
+    v = task.centre_local[row]
+    out_q[row, CENTRE], out_q[row, CENTRE + 1], out_q[row, CENTRE + 2] = _posed_point(
+        out_q[row, OBJ_POS], out_q[row, OBJ_POS + 1], out_q[row, OBJ_POS + 2], out_q[row, OBJ_QUAT],
+        out_q[row, OBJ_QUAT + 1], out_q[row, OBJ_QUAT + 2], out_q[row, OBJ_QUAT + 3], v[0], v[1], v[2])
 
 
 @numba.njit(cache=True)
 def _reward_row(p, q, row, task, d_ref, stage2, index, action, terms):
     """The reward terms of one row (reward.side_reward), whose object is d_ref from its reference and whose clipped
     action is action[row]: the inputs here, the terms and their weights from reward.TERMS."""
-    r, s = p.reward, SENSOR_START
-    cx, cy, cz = q[row, CENTRE_START], q[row, CENTRE_START + 1], q[row, CENTRE_START + 2]
-    d_wrist = _distance(q[row, s + PALM], q[row, s + PALM + 1], q[row, s + PALM + 2], cx, cy, cz)
+    r = p.reward
+    cx, cy, cz = q[row, CENTRE], q[row, CENTRE + 1], q[row, CENTRE + 2]
+    d_wrist = _distance(q[row, PALM], q[row, PALM + 1], q[row, PALM + 2], cx, cy, cz)
     d_tips = 0.0
     for t in range(NUM_TIPS):
-        b = s + TIPS + 3 * t
+        b = TIPS + 3 * t
         d_tips += _distance(q[row, b], q[row, b + 1], q[row, b + 2], cx, cy, cz)
-    ox, oy, oz = q[row, s + OBJ_POS], q[row, s + OBJ_POS + 1], q[row, s + OBJ_POS + 2]
+    ox, oy, oz = q[row, OBJ_POS], q[row, OBJ_POS + 1], q[row, OBJ_POS + 2]
     ref = task.reference_pos[row]
     init = task.initial_pos[row]
     d_init = _distance(init[0], init[1], init[2], ref[0], ref[1], ref[2])
     target = task.track_pos[row, index]
     d_track = _distance(ox, oy, oz, target[0], target[1], target[2])
     aim = task.track_quat[row, index] if r.align_to_track and stage2 else task.reference_quat[row]
-    angle = _quat_angle(q[row, s + OBJ_QUAT : s + OBJ_QUAT + QUAT_SIZE], aim)
+    angle = _rotation_angle(q[row, OBJ_QUAT], q[row, OBJ_QUAT + 1], q[row, OBJ_QUAT + 2], q[row, OBJ_QUAT + 3],
+                            aim[0], aim[1], aim[2], aim[3])
     action_sq = 0.0
     for j in range(action.shape[1]):
         action_sq += action[row, j] * action[row, j]
@@ -334,7 +327,7 @@ def _reward_row(p, q, row, task, d_ref, stage2, index, action, terms):
 @numba.njit(cache=True)
 def _lost(p, q, row) -> bool:
     """The object fell below the table or left the reach of the hands (BimanualEnv._fell)."""
-    x, y, z = q[row, SENSOR_START + OBJ_POS], q[row, SENSOR_START + OBJ_POS + 1], q[row, SENSOR_START + OBJ_POS + 2]
+    x, y, z = q[row, OBJ_POS], q[row, OBJ_POS + 1], q[row, OBJ_POS + 2]
     return _object_lost(x, y, z, p.table_height, p.fall_depth, p.max_object_distance, p.workspace_x, p.workspace_y)
 
 
@@ -343,7 +336,7 @@ def _off_track(p, q, row, task, index, stage2) -> bool:
     """The object is farther than `track_termination` from its tracking target (BimanualEnv._off_track)."""
     if p.track_termination <= 0.0:
         return False
-    o, target = SENSOR_START + OBJ_POS, task.track_pos[row, index]
+    o, target = OBJ_POS, task.track_pos[row, index]
     distance = _distance(q[row, o], q[row, o + 1], q[row, o + 2], target[0], target[1], target[2])
     return _terminations_off_track(distance, p.track_termination, stage2)
 
@@ -367,8 +360,8 @@ def _write_reference(ref, st, env, n, lay, obs):
         for j in range(JOINTS):
             c = side * JOINTS + j
             ref.next[env, c] = source[row, ahead, j]
-            obs[row, start + j] = 2.0 * (source[row, now, j] - lay.low[c]) / lay.span[c] - 1.0
-            obs[row, start + JOINTS + j] = 2.0 * (source[row, ahead, j] - lay.low[c]) / lay.span[c] - 1.0
+            obs[row, start + j] = _scaled_joint(source[row, now, j], lay.low[c], lay.span[c])
+            obs[row, start + JOINTS + j] = _scaled_joint(source[row, ahead, j], lay.low[c], lay.span[c])
 
 
 @numba.njit(cache=True)
@@ -385,34 +378,6 @@ def _write_feedforward(ref, st, env, n):
 
 
 @numba.njit(cache=True)
-def _observe_row(p, q, row, task, stage2, index, prev_action, obs):
-    """One row of observations.side_observation: the quantities, one-hot id, previous action, targets (the
-    reference block of the residual mode is `_write_reference`'s)."""
-    for k in range(CENTRE_START):
-        obs[row, k] = q[row, k]
-    start = CENTRE_START
-    max_objects = (obs.shape[1] - CENTRE_START - JOINTS - (TARGET_SIZE if p.include_targets else 0)
-                   - (REFERENCE_SIZE if p.residual else 0))
-    for k in range(max_objects):
-        obs[row, start + k] = 0.0
-    obs[row, start + task.identifier[row]] = 1.0
-    start += max_objects
-    for k in range(JOINTS):
-        obs[row, start + k] = prev_action[row, k]
-    start += JOINTS
-    if not p.include_targets:
-        return
-    for k in range(3):
-        centre = q[row, CENTRE_START + k]
-        obs[row, start + T_PALM + k] = centre - q[row, SENSOR_START + PALM + k]
-        for t in range(NUM_TIPS):
-            obs[row, start + T_TIPS + 3 * t + k] = centre - q[row, SENSOR_START + TIPS + 3 * t + k]
-        reference = task.track_pos[row, index, k] if stage2 else task.reference_pos[row, k]
-        obs[row, start + T_REFERENCE + k] = reference - q[row, SENSOR_START + OBJ_POS + k]
-    obs[row, start + T_STAGE2] = 1.0 if stage2 else 0.0
-
-
-@numba.njit(cache=True)
 def post_step(advance, state, sensors, p, lay, task, st, me, prev_action, out, blown, episode_step, episode_length,
               reference):
     """After the physics: read every row, and with `advance` move the stage machine, the metrics and the episode
@@ -421,12 +386,13 @@ def post_step(advance, state, sensors, p, lay, task, st, me, prev_action, out, b
     of envs whose episode ends now."""
     n, done = task.track_length.shape[0], 0
     d_ref = np.empty(2)
+    aims, stage2_rows = np.empty((2 * n, 3), np.float32), np.empty(2 * n, np.bool_)  # write_observation's inputs
     for env in range(n):
         for side in range(2):
             row = side * n + env
             _read_row(state, sensors, env, side, lay, task, row, out.quantities, p.velocity_scale)
             ref = task.reference_pos[row]
-            o = SENSOR_START + OBJ_POS
+            o = OBJ_POS
             d_ref[side] = _distance(out.quantities[row, o], out.quantities[row, o + 1], out.quantities[row, o + 2],
                                     ref[0], ref[1], ref[2])
         if advance:  # StageTracker.update
@@ -445,7 +411,10 @@ def post_step(advance, state, sensors, p, lay, task, st, me, prev_action, out, b
                 _reward_row(p, out.quantities, row, task, d_ref[side], stage2, index, prev_action, out.terms)
                 lost = lost or _lost(p, out.quantities, row) or _off_track(p, out.quantities, row, task, index,
                                                                            stage2)
-            _observe_row(p, out.quantities, row, task, stage2, index, prev_action, out.observations)
+            aims[row] = task.track_pos[row, index] if stage2 else task.reference_pos[row]
+            stage2_rows[row] = stage2
+            _write_observation(out.observations, row, out.quantities, task.onehot, prev_action, aims, stage2_rows,
+                               p.include_targets)
         if p.residual:
             _write_reference(reference, st, env, n, lay, out.observations)
         elif p.feedforward:
@@ -464,7 +433,7 @@ def post_step(advance, state, sensors, p, lay, task, st, me, prev_action, out, b
 def _advance_metrics(me, env, n, d_ref, q, task, u):
     """EpisodeMetrics.update for one env and every threshold, each on its own stage clock: the objects'
     positions in q (rows env, n + env) against the track at that threshold's index."""
-    length, f, o = task.track_length[env], task.frequency[env], SENSOR_START + OBJ_POS
+    length, f, o = task.track_length[env], task.frequency[env], OBJ_POS
     for k in range(me.eps.shape[0]):
         eps = me.eps[k]
         me.run[k, env], me.r1[k, env], me.elapsed[k, env], index = _threshold_clock(
@@ -497,7 +466,8 @@ def params_from_config(config, table_height: float, workspace_centre: tuple[floa
 def _drop_stale_cache() -> None:
     """numba keys its cache on this file's time stamp, but the kernels compile in the reward terms and the layout of
     other modules: empty the cache when their sources change (a stamp file beside numba's index)."""
-    modules = (reward, observation_layout, leap_constants, elementwise, stages, metrics, terminations)
+    modules = (reward, observation_layout, observations, vector_math, leap_constants, elementwise, stages, metrics,
+               terminations)
     sources = (Path(__file__), *(Path(m.__file__) for m in modules))
     digest = hashlib.sha256(b"".join(path.read_bytes() for path in sources)).hexdigest()
     dispatchers = [v for v in globals().values() if isinstance(v, numba.core.registry.CPUDispatcher)

@@ -41,6 +41,7 @@ from torch import Tensor
 
 # the elementwise functions use only these primitives, which fused_step rebinds to scalar ones
 from bidexhd.sim.elementwise import maximum, minimum, where
+from bidexhd.sim.vector_math import distances
 
 DEFAULT_THRESHOLDS = (0.05, 0.075, 0.1)
 
@@ -113,7 +114,7 @@ class EpisodeMetrics:
         self.run, self.r1, self.elapsed, index = threshold_clock(self.run, self.r1, self.elapsed, both_ref, self.u,
                                                                  f, length)  # index (K, N)
         target = track_pos[self._rows, torch.cat((index, index), dim=1)]  # (K, 2N, 3)
-        distance = torch.linalg.vector_norm(object_pos - target, dim=-1)
+        distance = distances(object_pos, target)
         both_track = (distance[:, :n] <= eps) & (distance[:, n:] <= eps)
         self.hits, self.pending, self.index = commit_index(self.r1, self.pending, self.index, self.hits, index,
                                                            both_track)

@@ -25,7 +25,10 @@ OBJECT_BLOCKS = (("obj_pos", 3), ("obj_quat", 4), ("obj_linvel", 3), ("obj_angve
 """The side's own object's state (the teacher's privileged information)."""
 FIXED_BLOCKS = (*PROPRIO_BLOCKS, *OBJECT_BLOCKS)
 """The policy row's blocks before the object identifier: the same values, in the same order, as the joints
-and the sensor blocks read (the fused kernel copies them as one run)."""
+and the sensor blocks read (`QUANTITY_BLOCKS`; the observation copies them as one run)."""
+QUANTITY_BLOCKS = (("joint_pos", JOINTS), ("joint_vel", JOINTS), *SENSOR_BLOCKS, ("centre", 3))
+"""A row of the state read, in both paths: the scaled joints, their velocities, the sensor blocks and the grasp
+(or geometric) centre posed on the object."""
 TARGET_BLOCKS = (("centre_minus_palm", 3), ("centre_minus_tips", 3 * NUM_TIPS), ("reference_minus_object", 3),
                  ("stage2", 1))
 """The optional targets block: grasp centre − palm, − each tip; reference − object; the stage-2 flag."""
@@ -48,6 +51,9 @@ def size(blocks: tuple[tuple[str, int], ...] | Layout) -> int:
 
 
 SENSOR_OFFSETS = offsets(SENSOR_BLOCKS)
+QUANTITY_OFFSETS = offsets(QUANTITY_BLOCKS)
+QUANTITY_SIZE = size(QUANTITY_BLOCKS)
+assert QUANTITY_OFFSETS["centre"] == size(FIXED_BLOCKS), "the state read no longer starts with the fixed blocks"
 FINGERTIP_SENSORS = slice(SENSOR_OFFSETS["tip0_pos"], SENSOR_OFFSETS["tip0_pos"] + 3 * NUM_TIPS)
 """The fingertip positions inside a side's sensor values."""
 TARGET_OFFSETS = offsets(TARGET_BLOCKS)

@@ -18,30 +18,70 @@ Layout, in order (`observation_layout.policy_layout` defines it; sizes with the 
 The paper's teacher sees no target; the public code adds the grasp-centre offsets (its `relps`), and the
 reference − object offset and the stage flag are ours (in neither). With `include_targets=False` the observation
 is exactly the paper's o_t plus the previous action.
+
+`write_observation` writes the rows, in the torch step and (compiled for one row) in the fused CPU kernel alike;
+the residual mode's reference block is the caller's.
 """
 
 from __future__ import annotations
 
-import torch
 from torch import Tensor
 
-from bidexhd.sim.observation_layout import NUM_TIPS
+from bidexhd.sim.elementwise import where
+from bidexhd.sim.observation_layout import (
+    JOINTS,
+    NUM_TIPS,
+    PROPRIO_BLOCKS,
+    QUANTITY_BLOCKS,
+    QUANTITY_OFFSETS,
+    SENSOR_BLOCKS,
+    TARGET_OFFSETS,
+    offsets,
+    size,
+)
+
+FIXED = QUANTITY_OFFSETS["centre"]
+"""The state read's columns copied as the observation's fixed blocks (the joints and every sensor block)."""
+CENTRE, PALM, TIPS, OBJ_POS = (QUANTITY_OFFSETS[name] for name in ("centre", "palm_pos", "tip0_pos", "obj_pos"))
+T_PALM, T_TIPS = TARGET_OFFSETS["centre_minus_palm"], TARGET_OFFSETS["centre_minus_tips"]
+T_REFERENCE, T_STAGE2 = TARGET_OFFSETS["reference_minus_object"], TARGET_OFFSETS["stage2"]
+PROPRIO = size(PROPRIO_BLOCKS)
+assert (QUANTITY_BLOCKS[:4] == PROPRIO_BLOCKS[:4] and offsets(PROPRIO_BLOCKS)["fingertips"] == TIPS
+        and QUANTITY_OFFSETS["obj_pos"] == PROPRIO), "the state read no longer starts with the proprioception"
 
 
-def side_observation(q: dict[str, Tensor], obj_id_onehot: Tensor, prev_action: Tensor,
-                     grasp_centre: Tensor | None = None, reference: Tensor | None = None,
-                     stage2: Tensor | None = None, reference_joints: Tensor | None = None) -> Tensor:
-    """Concatenate blocks into (rows, size) for any stack of rows; targets are added when `grasp_centre` is given,
-    the residual mode's scaled (current, next) reference joints (rows, 44) when `reference_joints` is.
+def write_observation(obs, row, q, onehot, prev_action, aim, stage2, include_targets):
+    """Write observation rows `obs[row]` (without the residual mode's reference block) from the state read `q`
+    (rows, QUANTITY_SIZE), the one-hot object ids, the previous actions (rows, JOINTS), the object's current target
+    `aim` (rows, 3: x̂_0 in stage 1, x̂_i in stage 2) and the stage-2 flags (rows,).
 
-    `q` holds joint_pos_scaled, joint_vel, the sensor blocks and `fingertips` (rows, 4, 3).
+    `row` is one row's index in the fused kernel (which compiles this code with numba) and `slice(None)` in torch.
     """
-    n = q["palm_pos"].shape[0]
-    blocks = [q["joint_pos_scaled"], q["joint_vel"], q["palm_pos"], q["palm_quat"], q["fingertips"].reshape(n, -1),
-              q["obj_pos"], q["obj_quat"], q["obj_linvel"], q["obj_angvel"], obj_id_onehot, prev_action]
-    if grasp_centre is not None:
-        blocks += [grasp_centre - q["palm_pos"], (grasp_centre[:, None] - q["fingertips"]).reshape(n, 3 * NUM_TIPS),
-                   reference - q["obj_pos"], stage2.to(q["palm_pos"].dtype)[:, None]]
-    if reference_joints is not None:
-        blocks.append(reference_joints)
-    return torch.cat(blocks, dim=1)
+    obs[row, 0:FIXED] = q[row, 0:FIXED]
+    start = FIXED
+    objects = onehot.shape[1]
+    obs[row, start : start + objects] = onehot[row, 0:objects]
+    start += objects
+    obs[row, start : start + JOINTS] = prev_action[row, 0:JOINTS]
+    start += JOINTS
+    if not include_targets:
+        return
+    centre = q[row, CENTRE : CENTRE + 3]
+    obs[row, start + T_PALM : start + T_PALM + 3] = centre - q[row, PALM : PALM + 3]
+    for t in range(NUM_TIPS):
+        column = start + T_TIPS + 3 * t
+        obs[row, column : column + 3] = centre - q[row, TIPS + 3 * t : TIPS + 3 * t + 3]
+    obs[row, start + T_REFERENCE : start + T_REFERENCE + 3] = aim[row, 0:3] - q[row, OBJ_POS : OBJ_POS + 3]
+    obs[row, start + T_STAGE2] = where(stage2[row], 1.0, 0.0)
+
+
+def quantity_views(q: Tensor) -> dict[str, Tensor]:
+    """A state read (rows, QUANTITY_SIZE) as named views, no copies: `joint_pos_scaled`, `joint_vel`, every sensor
+    block, `fingertips` (rows, NUM_TIPS, 3), `centre`, `proprio` (the blocks a student also observes) and `matrix`
+    (the whole read)."""
+    views = {"matrix": q, "joint_pos_scaled": q[:, :JOINTS], "joint_vel": q[:, JOINTS : 2 * JOINTS],
+             "proprio": q[:, :PROPRIO], "centre": q[:, CENTRE : CENTRE + 3],
+             "fingertips": q[:, TIPS : TIPS + 3 * NUM_TIPS].unflatten(1, (NUM_TIPS, 3))}
+    for name, width in SENSOR_BLOCKS:
+        views[name] = q[:, QUANTITY_OFFSETS[name] : QUANTITY_OFFSETS[name] + width]
+    return views

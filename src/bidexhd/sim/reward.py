@@ -49,6 +49,7 @@ from torch import Tensor
 
 # the value functions use only these primitives, which fused_step rebinds to scalar ones (sim/elementwise.py)
 from bidexhd.sim.elementwise import cos, exp, maximum, where
+from bidexhd.sim.vector_math import distances, rotation_angles
 
 
 @dataclass(kw_only=True)
@@ -118,19 +119,6 @@ class RewardConfig:
     test x̂_0."""
     contact_distance: float = 0.05
     """r_contact is paid while the palm (wrist site) is within this distance (m) of the grasp centre."""
-
-
-def quat_angle(q1: Tensor, q2: Tensor) -> Tensor:
-    """Geodesic angle (rad, in [0, π]) between rotations given as w-x-y-z quaternions (..., 4).
-
-    atan2 of the relative quaternion is accurate near zero (acos of a dot product is not) and needs no
-    normalisation; |w| makes q and −q the same rotation.
-    """
-    w1, v1 = q1[..., :1], q1[..., 1:]
-    w2, v2 = q2[..., :1], q2[..., 1:]
-    w = (q1 * q2).sum(-1)
-    v = w1 * v2 - w2 * v1 - torch.linalg.cross(v1, v2, dim=-1)
-    return 2 * torch.atan2(torch.linalg.vector_norm(v, dim=-1), w.abs())
 
 
 class RewardInputs(NamedTuple):
@@ -265,12 +253,9 @@ def side_reward(config: RewardConfig, *, wrist_pos: Tensor, fingertip_pos: Tenso
         reference_quat = torch.where(stage2[:, None], track_quat, reference_quat)
     params = kernel_params(c)
     f = reward_inputs(
-        params, d_wrist=torch.linalg.vector_norm(wrist_pos - centre, dim=-1),
-        d_tips=torch.linalg.vector_norm(fingertip_pos - centre.unsqueeze(-2), dim=-1).sum(-1),
-        d_ref=torch.linalg.vector_norm(object_pos - reference_pos, dim=-1),
-        d_init=torch.linalg.vector_norm(initial_pos - reference_pos, dim=-1),
-        angle=quat_angle(object_quat, reference_quat),
-        d_track=torch.linalg.vector_norm(object_pos - track_target, dim=-1),
+        params, d_wrist=distances(wrist_pos, centre), d_tips=distances(fingertip_pos, centre.unsqueeze(-2)).sum(-1),
+        d_ref=distances(object_pos, reference_pos), d_init=distances(initial_pos, reference_pos),
+        angle=rotation_angles(object_quat, reference_quat), d_track=distances(object_pos, track_target),
         stage2=stage2, action_sq=action.square().mean(-1))
     out, align, track = {}, torch.zeros_like(f.d_ref), torch.zeros_like(f.d_ref)
     for term, scale in zip(TERMS, params.scales, strict=True):

@@ -85,8 +85,7 @@ class StudentObservations:
         """(2N, size) student observations of the env's current state."""
         q = self.env.quantities()
         n = q["palm_pos"].shape[0]
-        blocks = [q["joint_pos_scaled"], q["joint_vel"], q["palm_pos"], q["palm_quat"], q["fingertips"].reshape(n, 12),
-                  self.env.prev_action]
+        blocks = [q["proprio"], self.env.prev_action]
         if self.k_future:
             blocks.append(self.future_positions(q["obj_pos"]).reshape(n, -1))
         blocks.append(self.point_clouds(q["obj_pos"], q["obj_quat"]).reshape(n, -1))
