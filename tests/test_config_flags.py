@@ -12,6 +12,7 @@ from typing import Literal
 import pytest
 
 from bidexhd.algorithms.bc_config import BCConfig
+from bidexhd.algorithms.evaluation_config import EvaluationConfig
 from bidexhd.algorithms.student_config import StudentConfig
 from bidexhd.algorithms.teacher_config import TeacherConfig
 from bidexhd.cli.config_flags import (
@@ -24,13 +25,22 @@ from bidexhd.cli.config_flags import (
     given_values,
 )
 from bidexhd.cli.main import build_parser
+from bidexhd.cli.tasks import BUILD_SKIP
 from bidexhd.cli.train import config_from_args as teacher_config_from_args
 from bidexhd.cli.train_student import bc_config_from_args, student_config_from_args
+from bidexhd.cli.validate import REPLAY_SKIP
 from bidexhd.errors import ArgumentError
 from bidexhd.reproduce.plan import Stage
 from bidexhd.reproduce.runners import RUNNERS
+from bidexhd.sim.bench_config import BenchConfig
+from bidexhd.sim.replay import ReplayConfig
+from bidexhd.tasks.config import TaskBuildConfig
 
 COMMANDS = {("train", "teacher"): TeacherConfig, ("train", "student"): StudentConfig, ("train", "bc"): BCConfig}
+GENERATED = {**{command: (cls, ()) for command, cls in COMMANDS.items()},
+             ("tasks", "build"): (TaskBuildConfig, BUILD_SKIP), ("tasks", "validate"): (ReplayConfig, REPLAY_SKIP),
+             ("evaluate",): (EvaluationConfig, ()), ("bench", "env"): (BenchConfig, ())}
+"""Every command whose flags come from a config: (the config, its fields without a flag)."""
 REQUIRED = {("train", "student"): ["--category", "lift", "--teachers", "runs/a"],
             ("train", "bc"): ["--category", "lift"]}
 
@@ -40,17 +50,18 @@ def subparser(command: tuple[str, ...]) -> argparse.ArgumentParser:
     for name in command:
         sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
         parser = sub.choices[name]
-    parser.ensure_flags()
+    if hasattr(parser, "ensure_flags"):
+        parser.ensure_flags()
     return parser
 
 
-@pytest.mark.parametrize("command", COMMANDS, ids=" ".join)
+@pytest.mark.parametrize("command", GENERATED, ids=" ".join)
 def test_every_field_flag_has_the_fields_default_and_docstring(command):
-    cls, parser = COMMANDS[command], subparser(command)
+    (cls, skip), parser = GENERATED[command], subparser(command)
     actions = {a.dest: a for a in parser._actions}
     docs = field_docs(cls)
-    flagged = [f for f in dataclasses.fields(cls) if f.name in actions]
-    assert len(flagged) >= len(dataclasses.fields(cls)) - 1  # BC's nested retarget settings have none
+    flagged = [f for f in dataclasses.fields(cls) if f.name in actions and f.name not in skip]
+    assert len(flagged) >= len(dataclasses.fields(cls)) - len(skip) - 1  # BC's nested retarget settings have none
     for field in flagged:
         action = actions[field.name]
         assert action.default == field_default(field), field.name
@@ -164,3 +175,19 @@ def test_the_config_modules_load_only_when_their_command_runs():
             "print(sorted(m for m in sys.modules if m.endswith('_config') or m in ('torch', 'mujoco')))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert "torch" not in out and "bidexhd.algorithms.teacher_config" not in out, out
+
+
+def test_commands_without_config_flags_build_the_default_configs():
+    """`tasks build`, `tasks validate`, `evaluate` and `bench env` with no flags: the configs' defaults, and one
+    flag changes its own field only."""
+    parser = build_parser()
+    tasks_build = parser.parse_args(["tasks", "build"])
+    assert config_from_args(TaskBuildConfig, tasks_build, skip=BUILD_SKIP, seed=0) == TaskBuildConfig()
+    validate = parser.parse_args(["tasks", "validate", "x.npz", "--palm-error", "0.05", "--segment", "all"])
+    assert config_from_args(ReplayConfig, validate, skip=REPLAY_SKIP) == ReplayConfig(palm_error_threshold=0.05,
+                                                                                       segment="all")
+    assert config_from_args(EvaluationConfig, parser.parse_args(["evaluate"])) == EvaluationConfig()
+    bench = config_from_args(BenchConfig, parser.parse_args(["bench", "env", "--num-envs", "4", "8"]))
+    assert bench == BenchConfig(num_envs=(4, 8))
+    groups = parser.parse_args(["tasks", "build", "--group", "(pour, vessel, vessel)", "--group", "lift,vessel,figure"])
+    assert groups.groups == (("pour", "vessel", "vessel"), ("lift", "vessel", "figure"))

@@ -44,6 +44,7 @@ import torch
 from torch import Tensor
 from tqdm import tqdm
 
+from bidexhd.algorithms.evaluation_config import EVALUATION
 from bidexhd.algorithms.evaluation_file import run_directory
 from bidexhd.algorithms.run_log import metric_keys
 from bidexhd.algorithms.teacher_config import TeacherConfig
@@ -57,8 +58,9 @@ SCHEMA_VERSION = 1
 Policy = Callable[[dict[str, Tensor]], dict[str, Tensor]]
 
 
-def evaluate_teacher(path: Path, payload: dict[str, Any], *, taskset: str | Path | None = None, episodes: int = 4,
-                     nthread: int | None = None, seed: int = 0, show_progress: bool = False) -> dict[str, Any]:
+def evaluate_teacher(path: Path, payload: dict[str, Any], *, taskset: str | Path | None = None,
+                     episodes: int = EVALUATION.episodes, nthread: int | None = EVALUATION.nthread,
+                     seed: int = EVALUATION.seed, show_progress: bool = False) -> dict[str, Any]:
     """The evaluation of a teacher checkpoint (`policy_kinds.evaluate_checkpoint` reads and dispatches it)."""
     config = TeacherConfig.from_dict(payload["config"])
     if config.torch_threads:

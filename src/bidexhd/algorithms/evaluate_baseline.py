@@ -33,6 +33,7 @@ import torch
 from torch import Tensor
 
 from bidexhd.algorithms.evaluate import SCHEMA_VERSION, evaluate_splits, first_episode_metrics
+from bidexhd.algorithms.evaluation_config import EVALUATION
 from bidexhd.algorithms.run_log import metric_keys
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.env_config import EnvConfig, action_label, without_training_aids
@@ -55,8 +56,9 @@ def zero_actions(env: BimanualEnv) -> dict[str, Tensor]:
     return {side: torch.zeros(env.num_envs, env.action_size, device=env.device) for side in env.possible_agents}
 
 
-def evaluate_baseline(baseline: str, taskset: str | Path, *, group: Group | None = None, episodes: int = 4,
-                      nthread: int | None = None, seed: int = 0, env_config: EnvConfig | None = None,
+def evaluate_baseline(baseline: str, taskset: str | Path, *, group: Group | None = None,
+                      episodes: int = EVALUATION.episodes, nthread: int | None = EVALUATION.nthread,
+                      seed: int = EVALUATION.seed, env_config: EnvConfig | None = None,
                       show_progress: bool = False) -> dict[str, Any]:
     if episodes < 1:
         raise ValueError("episodes must be at least 1")

@@ -24,6 +24,7 @@ from bidexhd.algorithms.evaluate import (
     require_run_tasks,
     run_groups,
 )
+from bidexhd.algorithms.evaluation_config import EVALUATION
 from bidexhd.algorithms.policy_kinds import POLICY_KINDS
 from bidexhd.algorithms.student_policy import build_students, student_actions
 from bidexhd.algorithms.student_run import group_tasks
@@ -51,8 +52,9 @@ def student_env_config(payload: dict[str, Any], seed: int) -> EnvConfig:
     return without_training_aids(TeacherConfig.from_dict(payload["teacher_config"]).env_config(), seed=seed)
 
 
-def evaluate_student(path: Path, payload: dict[str, Any], *, taskset: str | Path | None = None, episodes: int = 4,
-                     nthread: int | None = None, seed: int = 0, show_progress: bool = False) -> dict[str, Any]:
+def evaluate_student(path: Path, payload: dict[str, Any], *, taskset: str | Path | None = None,
+                     episodes: int = EVALUATION.episodes, nthread: int | None = EVALUATION.nthread,
+                     seed: int = EVALUATION.seed, show_progress: bool = False) -> dict[str, Any]:
     kind = payload["policy"]
     config, students = load_students(payload)
     if config.torch_threads:

@@ -14,6 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from bidexhd.algorithms.checkpoint import load_checkpoint, resolve_checkpoint
+from bidexhd.algorithms.evaluation_config import EVALUATION
 from bidexhd.errors import CheckpointError
 
 
@@ -63,8 +64,9 @@ def policy_kind(payload: dict[str, Any], where: str | Path = "checkpoint") -> Po
     return POLICY_KINDS[name]
 
 
-def evaluate_checkpoint(checkpoint: str | Path, *, taskset: str | Path | None = None, episodes: int = 4,
-                        nthread: int | None = None, seed: int = 0, show_progress: bool = False) -> dict[str, Any]:
+def evaluate_checkpoint(checkpoint: str | Path, *, taskset: str | Path | None = None,
+                        episodes: int = EVALUATION.episodes, nthread: int | None = EVALUATION.nthread,
+                        seed: int = EVALUATION.seed, show_progress: bool = False) -> dict[str, Any]:
     """Evaluate a checkpoint (or a run directory's latest) of any kind on its task set's splits."""
     if episodes < 1:
         raise ValueError("episodes must be at least 1")

@@ -70,6 +70,17 @@ class DeferredFlagsParser(argparse.ArgumentParser):
         return super().format_help()
 
 
+class DefaultsHelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Help that shows each flag's default, except where it says nothing: None (the help says what None means), an
+    on/off flag that is off, or a help that already states it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        off_switch = isinstance(action, argparse._StoreTrueAction)
+        if action.default is None or off_switch or "(default" in (action.help or ""):
+            return action.help
+        return super()._get_help_string(action)
+
+
 def field_docs(cls: type) -> dict[str, str]:
     """Field name → the docstring under its annotation, for `cls` and its dataclass bases."""
     docs: dict[str, str] = {}
@@ -186,7 +197,7 @@ def add_config_flags(parser: argparse.ArgumentParser, cls: type, specs: dict[str
                      skip: Sequence[str] = ()) -> None:
     """One flag per field of the dataclass `cls` (except `skip`), default and help from the field."""
     specs, docs = specs or {}, field_docs(cls)
-    parser.formatter_class = argparse.ArgumentDefaultsHelpFormatter  # the defaults shown come from the fields too
+    parser.formatter_class = DefaultsHelpFormatter  # the defaults shown come from the fields too
     hints = typing.get_type_hints(cls)
     for field in dataclasses.fields(cls):
         if field.name in skip or not field.init:

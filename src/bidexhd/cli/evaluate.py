@@ -4,9 +4,12 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 from contextlib import nullcontext
 from pathlib import Path
 
+from bidexhd.algorithms.evaluation_config import EvaluationConfig
+from bidexhd.cli.config_flags import add_config_flags, config_from_args
 from bidexhd.cli.output import parse_group, print_json, print_table
 
 
@@ -31,10 +34,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     evaluate.add_argument("--out", default=None, help="write the result JSON here (default RUN_DIR/evaluation.json)")
     evaluate.add_argument("--overwrite", action="store_true",
                           help="replace --out even if it holds an evaluation on another task set")
-    evaluate.add_argument("--episodes", type=int, default=4, help="episodes per task (envs per task)")
     evaluate.add_argument("--taskset", default=None, help="task-set file (default: the one the policy trained on)")
-    evaluate.add_argument("--nthread", type=int, default=None, help="MuJoCo threads (default: all cores)")
-    evaluate.add_argument("--seed", type=int, default=0, help="seed of the initial object noise")
+    add_config_flags(evaluate, EvaluationConfig)
     evaluate.add_argument("--no-progress", action="store_true", help="no progress bar")
     evaluate.add_argument("--json", action="store_true", help="print the result JSON")
     evaluate.set_defaults(handler=evaluate_command)
@@ -92,19 +93,18 @@ def target(args: argparse.Namespace) -> tuple[Path, str]:
 
 
 def run_evaluation(args: argparse.Namespace) -> dict:
+    settings = dataclasses.asdict(config_from_args(EvaluationConfig, args))
     if args.baseline:
         from bidexhd.algorithms.evaluate_baseline import evaluate_baseline
         from bidexhd.sim.env_config import EnvConfig, apply_overrides
         from bidexhd.utils.overrides import parse_overrides
 
         env_config = apply_overrides(EnvConfig(), parse_overrides(args.env))
-        return evaluate_baseline(args.baseline, args.taskset, group=args.group, episodes=args.episodes,
-                                 nthread=args.nthread, seed=args.seed, env_config=env_config,
-                                 show_progress=not args.no_progress)
+        return evaluate_baseline(args.baseline, args.taskset, group=args.group, env_config=env_config,
+                                 show_progress=not args.no_progress, **settings)
     from bidexhd.algorithms.policy_kinds import evaluate_checkpoint
 
-    return evaluate_checkpoint(args.checkpoint, taskset=args.taskset, episodes=args.episodes, nthread=args.nthread,
-                               seed=args.seed, show_progress=not args.no_progress)
+    return evaluate_checkpoint(args.checkpoint, taskset=args.taskset, show_progress=not args.no_progress, **settings)
 
 
 def check_arguments(args: argparse.Namespace) -> None:

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from bidexhd.assets.registry import AssetRegistry
+from bidexhd.cli.config_flags import DeferredFlagsParser, FlagSpec, add_config_flags, config_from_args
 from bidexhd.cli.data import add_source_arguments, source_name, source_options
 from bidexhd.cli.output import parse_group, print_json, print_table
 from bidexhd.cli.validate import add_parser as add_validate_parser
@@ -17,16 +18,18 @@ from bidexhd.tasks.builder import build_taskset
 from bidexhd.tasks.config import TaskBuildConfig
 from bidexhd.tasks.taskset import DEFAULT_TASKSET, SPLITS, TaskSet
 
+BUILD_FLAGS = {"groups": FlagSpec(flag="--group", parse=parse_group, repeat=True, metavar='"(VERB, TOOL, OBJECT)"')}
+BUILD_SKIP = ("seed",)
+"""TaskBuildConfig's seed is the source's `--seed`: one seed makes the motions and samples the task set."""
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     tasks = subparsers.add_parser("tasks", help="build, list and show task sets")
-    commands = tasks.add_subparsers(dest="tasks_command", required=True)
+    commands = tasks.add_subparsers(dest="tasks_command", required=True, parser_class=DeferredFlagsParser)
     build = commands.add_parser("build", help="construct a task set from demonstrations")
     add_source_arguments(build)
     build.add_argument("--out", default=DEFAULT_TASKSET, help="task-set file to write")
-    build.add_argument("--group", action="append", default=[], type=parse_group,
-                       help='only this sub-task group, e.g. "(pour, vessel, vessel)"; repeatable')
-    build.add_argument("--table-height", type=float, default=TaskBuildConfig.table_height)
+    add_config_flags(build, TaskBuildConfig, BUILD_FLAGS, skip=BUILD_SKIP)
     build.add_argument("--json", action="store_true", help="print JSON")
     build.set_defaults(handler=build_command)
     list_parser = commands.add_parser("list", help="list the tasks of a task set")
@@ -46,7 +49,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def build(args: argparse.Namespace) -> tuple[TaskSet, float]:
     registry = AssetRegistry(args.taco_root)
     name, demos, failures = load_source(source_name(args), source_options(args), registry, not args.json)
-    config = TaskBuildConfig(groups=args.group, table_height=args.table_height, seed=args.seed)
+    config = config_from_args(TaskBuildConfig, args, skip=BUILD_SKIP, seed=args.seed)
     start = time.perf_counter()
     taskset = build_taskset(demos, name, registry, config, failures, show_progress=not args.json)
     elapsed = time.perf_counter() - start

@@ -14,10 +14,22 @@ import time
 from collections import Counter
 from pathlib import Path
 
+from bidexhd.cli.config_flags import FlagSpec, add_config_flags, config_from_args
 from bidexhd.cli.output import print_json, print_table
 from bidexhd.tasks.taskset import EXCLUDED, SPLITS
 
 EMBODIMENTS = ("floating", "arm")
+REPLAY_FLAGS = {"penetration_threshold": FlagSpec(flag="--penetration"),
+                "palm_error_threshold": FlagSpec(flag="--palm-error")}
+"""ReplayConfig's flags that keep their shorter names."""
+REPLAY_SKIP = ("retarget",)
+"""ReplayConfig's fields without a flag: the retargeting is the task set's."""
+
+
+def add_replay_flags(parser: argparse.ArgumentParser) -> None:
+    from bidexhd.sim.replay import ReplayConfig  # deferred: it imports MuJoCo
+
+    add_config_flags(parser, ReplayConfig, REPLAY_FLAGS, skip=REPLAY_SKIP)
 
 
 def add_parser(commands: argparse._SubParsersAction, default_taskset: str) -> None:
@@ -32,11 +44,8 @@ def add_parser(commands: argparse._SubParsersAction, default_taskset: str) -> No
     parser.add_argument("--report", help="folder for the report files (default: next to the task set)")
     parser.add_argument("--out", help="write the marked task set here instead of over TASKSET")
     parser.add_argument("--task", action="append", default=[], help="only this task id; repeatable")
-    parser.add_argument("--segment", choices=("tracked", "all"), default="tracked",
-                        help="frames the thresholds apply to (default: the tracked reference..end segment)")
-    parser.add_argument("--penetration", type=float, default=0.015, help="penetration threshold (m)")
-    parser.add_argument("--palm-error", type=float, default=0.03, help="palm position error threshold (m)")
     parser.add_argument("--json", action="store_true", help="print JSON")
+    parser.defer(add_replay_flags)
     parser.set_defaults(handler=validate_command)
 
 
@@ -59,8 +68,7 @@ def validate_command(args: argparse.Namespace) -> int:
     path = Path(args.taskset)
     taskset = TaskSet.load(path)
     tasks = [taskset.task(task_id) for task_id in args.task] if args.task else taskset.tasks
-    config = ReplayConfig(segment=args.segment, penetration_threshold=args.penetration,
-                          palm_error_threshold=args.palm_error)
+    config = config_from_args(ReplayConfig, args, skip=REPLAY_SKIP)
     start = time.perf_counter()
     reports = validate_taskset(taskset, SceneConfig(embodiment=args.embodiment), config, tasks,
                                show_progress=not args.json)

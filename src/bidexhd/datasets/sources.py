@@ -27,7 +27,7 @@ class SourceOptions:
     per_triplet: int = 3
     """Procedural demonstrations per sub-task triplet."""
     seed: int = 0
-    """Seed of the procedural generator."""
+    """Seed of the procedural generator; `tasks build` also samples the task set with it (TaskBuildConfig.seed)."""
 
 
 Reader = Callable[[SourceOptions, AssetRegistry, bool], tuple[str, list[Demonstration], list[str]]]

@@ -17,6 +17,7 @@ import json
 from dataclasses import dataclass, field
 from typing import Any
 
+from bidexhd.algorithms.evaluation_config import EVALUATION
 from bidexhd.tasks.taskset import DEFAULT_TASKSET
 from bidexhd.utils.config_checks import check_counts, check_number, check_sizes
 
@@ -70,7 +71,7 @@ class ReproduceConfig:
     """Points per object cloud (paper: 512); the student's cost grows with it."""
     bc: bool = True
     """Train the BC baseline of every category."""
-    eval_episodes: int = 4
+    eval_episodes: int = EVALUATION.episodes
     """Evaluation episodes per task."""
     nthread: int | None = None
     """MuJoCo threads per run (None: all cores)."""

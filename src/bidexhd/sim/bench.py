@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import torch
 
+from bidexhd.sim.bench_config import BenchConfig
 from bidexhd.sim.env import BimanualEnv
 from bidexhd.sim.env_config import EnvConfig
 from bidexhd.tasks.taskset import TaskSet
@@ -29,9 +30,9 @@ class EnvBenchResult:
                 "raw_steps_per_s": self.raw_steps_per_s, "ratio": self.ratio}
 
 
-def bench_env(taskset: TaskSet, num_envs: int, nthread: int, steps: int = 50, repeats: int = 3,
-              config: EnvConfig | None = None, seed: int = 0, backend: str = "cpu",
-              device: str = "cpu") -> EnvBenchResult:
+def bench_env(taskset: TaskSet, num_envs: int, nthread: int, steps: int = BenchConfig.steps,
+              repeats: int = BenchConfig.repeats, config: EnvConfig | None = None, seed: int = BenchConfig.seed,
+              backend: str = BenchConfig.backend, device: str = BenchConfig.device) -> EnvBenchResult:
     """Median control steps/s (summed over envs) of env.step and of the bare physics, alternated per repeat
     so that both see the same machine load. Both wait for the device (the env reads its step's results). The
     bare physics replays the controls the env applied, from the same start, so that both step the same

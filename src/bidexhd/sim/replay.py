@@ -16,6 +16,7 @@ import json
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
+from typing import Literal
 
 import mujoco
 import numpy as np
@@ -40,7 +41,7 @@ class ReplayConfig:
     """rad: a frame also misses when a palm is turned this far from its target."""
     palm_error_share: float = 0.05
     """Largest share of frames that may miss."""
-    segment: str = "tracked"
+    segment: Literal["tracked", "all"] = "tracked"
     """Frames the thresholds apply to: "tracked" (reference..end, what stage 2 tracks; the approach before
     it is the policy's own) or "all"."""
     reach_distance: float = 0.03
