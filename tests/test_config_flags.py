@@ -25,11 +25,13 @@ from bidexhd.cli.config_flags import (
     given_values,
 )
 from bidexhd.cli.main import build_parser
+from bidexhd.cli.report import REPORT_SKIP
 from bidexhd.cli.tasks import BUILD_SKIP
 from bidexhd.cli.train import config_from_args as teacher_config_from_args
 from bidexhd.cli.train_student import bc_config_from_args, student_config_from_args
 from bidexhd.cli.validate import REPLAY_SKIP
 from bidexhd.errors import ArgumentError
+from bidexhd.report.build import ReportOptions
 from bidexhd.reproduce.plan import Stage
 from bidexhd.reproduce.runners import RUNNERS
 from bidexhd.sim.bench_config import BenchConfig
@@ -39,7 +41,8 @@ from bidexhd.tasks.config import TaskBuildConfig
 COMMANDS = {("train", "teacher"): TeacherConfig, ("train", "student"): StudentConfig, ("train", "bc"): BCConfig}
 GENERATED = {**{command: (cls, ()) for command, cls in COMMANDS.items()},
              ("tasks", "build"): (TaskBuildConfig, BUILD_SKIP), ("tasks", "validate"): (ReplayConfig, REPLAY_SKIP),
-             ("evaluate",): (EvaluationConfig, ()), ("bench", "env"): (BenchConfig, ())}
+             ("evaluate",): (EvaluationConfig, ()), ("bench", "env"): (BenchConfig, ()),
+             ("report",): (ReportOptions, REPORT_SKIP)}
 """Every command whose flags come from a config: (the config, its fields without a flag)."""
 REQUIRED = {("train", "student"): ["--category", "lift", "--teachers", "runs/a"],
             ("train", "bc"): ["--category", "lift"]}

@@ -8,6 +8,7 @@ import sys
 
 from bidexhd import __version__
 from bidexhd.cli import bench, data, evaluate, quickstart, render, report, reproduce, rollout, tasks, train, view
+from bidexhd.cli.config_flags import DeferredFlagsParser
 from bidexhd.cli.failure import one_line
 
 DEBUG_ENV = "BIDEXHD_DEBUG"
@@ -18,7 +19,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version", version=f"bidexhd {__version__}")
     parser.add_argument("--debug", action="store_true",
                         help=f"show the traceback of an error instead of one line (or set {DEBUG_ENV}=1)")
-    subparsers = parser.add_subparsers(dest="command", required=True)
+    subparsers = parser.add_subparsers(dest="command", required=True, parser_class=DeferredFlagsParser)
     for module in (quickstart, data, tasks, bench, train, evaluate, rollout, render, view, report, reproduce):
         module.register(subparsers)
     return parser

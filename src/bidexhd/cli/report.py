@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from bidexhd.cli.config_flags import add_config_flags, config_from_args
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     report = subparsers.add_parser(
@@ -15,19 +17,26 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "task-suite versions are refused.")
     report.add_argument("runs", nargs="+", metavar="RUN_DIR", help="run directories or evaluation JSON files")
     report.add_argument("--out", default="runs/report", help="report folder (default runs/report)")
-    report.add_argument("--title", default="BiDexHD results")
-    report.add_argument("--budget", default=None, help="a sentence stating the runs' compute budget")
-    report.add_argument("--rollouts", type=int, default=3, help="tasks to render rollout GIFs of (0: none)")
     report.add_argument("--no-progress", action="store_true", help="no progress bar")
+    report.defer(add_report_flags)
     report.set_defaults(handler=report_command)
+
+
+REPORT_SKIP = ("rollout_render", "show_progress")
+"""ReportOptions' fields without a flag: the videos keep their size, and --no-progress is the progress switch."""
+
+
+def add_report_flags(parser: argparse.ArgumentParser) -> None:
+    from bidexhd.report.build import ReportOptions  # deferred: the report's modules import matplotlib and MuJoCo
+
+    add_config_flags(parser, ReportOptions, skip=REPORT_SKIP)
 
 
 def report_command(args: argparse.Namespace) -> int:
     from bidexhd.cli.run_dirs import writable_folder
     from bidexhd.report.build import ReportOptions, build_report
 
-    files = build_report(args.runs, writable_folder(args.out), ReportOptions(title=args.title, budget=args.budget,
-                                                            rollouts=args.rollouts,
-                                                            show_progress=not args.no_progress))
+    options = config_from_args(ReportOptions, args, skip=REPORT_SKIP, show_progress=not args.no_progress)
+    files = build_report(args.runs, writable_folder(args.out), options)
     print(f"wrote {files.markdown} and {files.html}")
     return 0
