@@ -170,3 +170,26 @@ def test_the_observation_row_is_one_definition(include_targets):
         torch.testing.assert_close(targets[:, offsets["reference_minus_object"] : offsets["stage2"]],
                                    aim - views["obj_pos"])
         assert targets[:, offsets["stage2"]].tolist() == stage2.float().tolist()
+
+
+def test_the_reward_inputs_of_a_state_read_are_one_definition():
+    """reward.row_inputs on every row (torch) and compiled for one row give the same distances, angle, mean
+    squared action and masks."""
+    from bidexhd.sim import observation_layout as layout
+    from bidexhd.sim.reward import row_inputs
+
+    rows = 8
+    q = random_vectors(rows, layout.QUANTITY_SIZE, 11) * 0.1
+    start = layout.QUANTITY_OFFSETS["obj_quat"]
+    q[:, start : start + 4] = unit_quaternions(rows, 12)
+    reference, initial, track = (random_vectors(rows, 3, seed) * 0.1 for seed in (13, 14, 15))
+    aim, action = unit_quaternions(rows, 16), random_vectors(rows, layout.JOINTS, 17)
+    stage2 = torch.arange(rows) % 2 == 0
+    for config in (RewardConfig(), RewardConfig(gate="or", quat_distance="cosine", align_to_track=True)):
+        c = kernel_params(config)
+        batched = row_inputs(c, q, slice(None), reference, initial, track, aim, stage2, action)
+        arrays = [x.numpy() for x in (q, reference, initial, track, aim, stage2, action)]
+        for row in range(rows):
+            single = fused_step._row_inputs(c, arrays[0], row, *arrays[1:])
+            for name, value in zip(RewardInputs._fields, single, strict=True):
+                assert float(value) == pytest.approx(float(getattr(batched, name)[row]), rel=1e-5, abs=1e-6), name

@@ -48,6 +48,11 @@ def absolute(x):
     return torch.abs(x)
 
 
+def mean_square(x):
+    """The mean of x² over the last axis: a row's values in the kernel, every row's in torch."""
+    return x.square().mean(-1)
+
+
 def where(condition, x, y):
     """x where condition holds, else y (tensors or numbers)."""
     return torch.where(condition, x, y)

@@ -47,7 +47,7 @@ from bidexhd.sim.reference_tensors import (
     reference_joints,
     residual_scales,
 )
-from bidexhd.sim.reward import side_reward
+from bidexhd.sim.reward import aim_rotation, row_reward
 from bidexhd.sim.scene import build_scenes
 from bidexhd.sim.servo_lead import servo_lags
 from bidexhd.sim.stages import StageTracker, tracking_frequency
@@ -570,12 +570,11 @@ class BimanualEnv:
         self.stages.update(within[:n] & within[n:])
         index = _both_sides(self.stages.tracking_index(data.track_length))
         track_target = data.track_pos[self._rows, index]
-        terms = side_reward(
-            self.config.reward, wrist_pos=q["palm_pos"], fingertip_pos=q["fingertips"], grasp_centre=q["centre"],
-            object_pos=q["obj_pos"], object_quat=q["obj_quat"], reference_pos=data.reference_pos,
-            reference_quat=data.reference_quat, initial_pos=self.initial_obj_pos, track_target=track_target,
-            stage2=self._stage2_rows(), action=self.prev_action, geometric_centre=q["centre"],
-            track_quat=data.track_quat[self._rows, index])
+        stage2 = self._stage2_rows()
+        aim = aim_rotation(self.config.reward, stage2, data.reference_quat, data.track_quat[self._rows, index])
+        terms = row_reward(self.config.reward, q["matrix"], reference_pos=data.reference_pos,
+                           initial_pos=self.initial_obj_pos, track_target=track_target, aim_quat=aim, stage2=stage2,
+                           action=self.prev_action)
         # every threshold on its own stage clock (metrics.py), not the env's
         self.metrics.update(reference_distance[:n], reference_distance[n:], q["obj_pos"], data.track_pos,
                             data.track_length, data.tracking_frequency)

@@ -47,7 +47,6 @@ from bidexhd.sim import (
 )
 from bidexhd.sim.observation_layout import (
     JOINTS,
-    NUM_TIPS,
     QUANTITY_OFFSETS,
     REFERENCE_SIZE,
     SENSOR_BLOCKS,
@@ -61,7 +60,6 @@ SENSORS = observation_layout.size(SENSOR_BLOCKS)
 WRIST_DOF = leap_constants.WRIST_DOF
 # columns of a state-read row (observation_layout.QUANTITY_BLOCKS); the sensors follow each other, as read
 SENSOR_START, CENTRE = QUANTITY_OFFSETS["palm_pos"], QUANTITY_OFFSETS["centre"]
-PALM, TIPS = QUANTITY_OFFSETS["palm_pos"], QUANTITY_OFFSETS["tip0_pos"]
 OBJ_POS, OBJ_QUAT = QUANTITY_OFFSETS["obj_pos"], QUANTITY_OFFSETS["obj_quat"]
 # the output rows of the reward: every term of reward.TERMS, then r_align and r_total
 NUM_TERMS = len(TERMS)
@@ -190,6 +188,14 @@ def _sqrt(x):
 
 
 @numba.njit(cache=True, inline="always")
+def _mean_square(x):
+    total = 0.0
+    for value in x:
+        total += value * value
+    return total / x.shape[0]
+
+
+@numba.njit(cache=True, inline="always")
 def _atan2(y, x):
     return math.atan2(y, x)
 
@@ -200,7 +206,7 @@ def _absolute(x):
 
 
 SCALAR_PRIMITIVES = {"maximum": _maximum, "minimum": _minimum, "exp": _exp, "cos": _cos, "sqrt": _sqrt,
-                     "atan2": _atan2, "absolute": _absolute, "where": _where}
+                     "atan2": _atan2, "absolute": _absolute, "mean_square": _mean_square, "where": _where}
 """The scalar bindings of sim/elementwise.py's primitives (its torch ones work on batches)."""
 assert set(SCALAR_PRIMITIVES) == {name for name in dir(elementwise) if not name.startswith("_")} - {
     "annotations", "torch"}, "every primitive of sim/elementwise.py needs a scalar binding here"
@@ -227,6 +233,8 @@ _rotation_angle = _scalar_version(vector_math.rotation_angle)
 _posed_point = _scalar_version(vector_math.posed_point)
 _scaled_joint = _scalar_version(vector_math.scaled_joint)
 _write_observation = _scalar_version(observations.write_observation)
+_row_inputs = _scalar_version(reward.row_inputs, distance=_distance, rotation_angle=_rotation_angle,
+                              reward_inputs=_reward_inputs)
 
 
 def _compile_term_values():
@@ -286,29 +294,11 @@ def _read_row(state, sensors, env, side, lay, task, row, out_q, scale):
 
 
 @numba.njit(cache=True)
-def _reward_row(p, q, row, task, d_ref, stage2, index, action, terms):
-    """The reward terms of one row (reward.side_reward), whose object is d_ref from its reference and whose clipped
-    action is action[row]: the inputs here, the terms and their weights from reward.TERMS."""
+def _reward_row(p, q, row, task, targets, aims, stage2_rows, action, terms):
+    """The reward terms of one row (reward.row_reward): its inputs from `reward.row_inputs`, the terms and their
+    weights from reward.TERMS."""
     r = p.reward
-    cx, cy, cz = q[row, CENTRE], q[row, CENTRE + 1], q[row, CENTRE + 2]
-    d_wrist = _distance(q[row, PALM], q[row, PALM + 1], q[row, PALM + 2], cx, cy, cz)
-    d_tips = 0.0
-    for t in range(NUM_TIPS):
-        b = TIPS + 3 * t
-        d_tips += _distance(q[row, b], q[row, b + 1], q[row, b + 2], cx, cy, cz)
-    ox, oy, oz = q[row, OBJ_POS], q[row, OBJ_POS + 1], q[row, OBJ_POS + 2]
-    ref = task.reference_pos[row]
-    init = task.initial_pos[row]
-    d_init = _distance(init[0], init[1], init[2], ref[0], ref[1], ref[2])
-    target = task.track_pos[row, index]
-    d_track = _distance(ox, oy, oz, target[0], target[1], target[2])
-    aim = task.track_quat[row, index] if r.align_to_track and stage2 else task.reference_quat[row]
-    angle = _rotation_angle(q[row, OBJ_QUAT], q[row, OBJ_QUAT + 1], q[row, OBJ_QUAT + 2], q[row, OBJ_QUAT + 3],
-                            aim[0], aim[1], aim[2], aim[3])
-    action_sq = 0.0
-    for j in range(action.shape[1]):
-        action_sq += action[row, j] * action[row, j]
-    inputs = _reward_inputs(r, d_wrist, d_tips, d_ref, d_init, angle, d_track, stage2, action_sq / action.shape[1])
+    inputs = _row_inputs(r, q, row, task.reference_pos, task.initial_pos, targets, aims, stage2_rows, action)
     values = _term_values(inputs, r)
     side, env = divmod(row, terms.shape[2])
     align, track = 0.0, 0.0
@@ -386,7 +376,9 @@ def post_step(advance, state, sensors, p, lay, task, st, me, prev_action, out, b
     of envs whose episode ends now."""
     n, done = task.track_length.shape[0], 0
     d_ref = np.empty(2)
-    aims, stage2_rows = np.empty((2 * n, 3), np.float32), np.empty(2 * n, np.bool_)  # write_observation's inputs
+    # per row, the targets the shared row functions read (reward.row_inputs, observations.write_observation)
+    stage2_rows, track_targets = np.empty(2 * n, np.bool_), np.empty((2 * n, 3), np.float32)
+    aims, quat_aims = np.empty((2 * n, 3), np.float32), np.empty((2 * n, 4), np.float32)
     for env in range(n):
         for side in range(2):
             row = side * n + env
@@ -407,12 +399,15 @@ def post_step(advance, state, sensors, p, lay, task, st, me, prev_action, out, b
         lost = False
         for side in range(2):
             row = side * n + env
+            stage2_rows[row], track_targets[row] = stage2, task.track_pos[row, index]
+            aims[row] = task.track_pos[row, index] if stage2 else task.reference_pos[row]
+            quat_aims[row] = task.track_quat[row, index] if p.reward.align_to_track and stage2 else \
+                task.reference_quat[row]
             if advance:
-                _reward_row(p, out.quantities, row, task, d_ref[side], stage2, index, prev_action, out.terms)
+                _reward_row(p, out.quantities, row, task, track_targets, quat_aims, stage2_rows, prev_action,
+                            out.terms)
                 lost = lost or _lost(p, out.quantities, row) or _off_track(p, out.quantities, row, task, index,
                                                                            stage2)
-            aims[row] = task.track_pos[row, index] if stage2 else task.reference_pos[row]
-            stage2_rows[row] = stage2
             _write_observation(out.observations, row, out.quantities, task.onehot, prev_action, aims, stage2_rows,
                                p.include_targets)
         if p.residual:

@@ -26,12 +26,15 @@ r_align = Σ scale · r over the stage-1 terms, r_total = r_align + Σ scale · 
 are `RewardConfig.scales` (paper: w_1 appro, w_2 lift, w_3 bonus, w_4 track).
 
 The terms are defined once, in `TERMS` below: a name, a value function of the `RewardInputs` (distances and
-masks) and the config, the mask that pays it and its group. `side_reward` evaluates them on torch tensors (the
-Warp backend and `fused_cpu_step=False`); the fused CPU kernel (`fused_step`) compiles the *same functions* with
-numba, the primitives of sim/elementwise.py rebound to scalar ones, and loops over them by index, its
+masks) and the config, the mask that pays it and its group; `row_inputs` measures the inputs from a row of the
+state read. `row_reward` evaluates them on torch tensors (the Warp backend and `fused_cpu_step=False`;
+`side_reward` is its face for named tensors); the fused CPU kernel (`fused_step`) compiles the *same functions*
+with numba, the primitives of sim/elementwise.py rebound to scalar ones, and loops over the terms by index, its
 parameters generated from RewardConfig's fields (`kernel_params`). Adding a term: a value function, its `TERMS`
-entry and its `RewardScales` field (any parameter it needs is a RewardConfig field), all in this file; the env's
-`info["reward_terms"]` and the training log take the names from `TERM_KEYS`.
+entry and its `RewardScales` field (any parameter it needs is a RewardConfig field), all in this file; a new input
+is a `RewardInputs` field measured in `row_inputs`, also in this file, as long as it comes from the state read,
+the task's targets or the action. The env's `info["reward_terms"]` and the training log take the names from
+`TERM_KEYS`.
 
 The r_* entries of the result are the terms as paid after ablations (a switched-off term is zero);
 the d_* entries and the boolean masks are diagnostics computed regardless.
@@ -48,8 +51,12 @@ import torch
 from torch import Tensor
 
 # the value functions use only these primitives, which fused_step rebinds to scalar ones (sim/elementwise.py)
-from bidexhd.sim.elementwise import cos, exp, maximum, where
-from bidexhd.sim.vector_math import distances, rotation_angles
+from bidexhd.sim.elementwise import cos, exp, maximum, mean_square, where
+from bidexhd.sim.observation_layout import NUM_TIPS, QUANTITY_OFFSETS, QUANTITY_SIZE
+from bidexhd.sim.vector_math import distance, rotation_angle
+
+CENTRE, PALM, TIPS = QUANTITY_OFFSETS["centre"], QUANTITY_OFFSETS["palm_pos"], QUANTITY_OFFSETS["tip0_pos"]
+OBJ_POS, OBJ_QUAT = QUANTITY_OFFSETS["obj_pos"], QUANTITY_OFFSETS["obj_quat"]
 
 
 @dataclass(kw_only=True)
@@ -155,7 +162,7 @@ class RewardInputs(NamedTuple):
 
 
 def reward_inputs(c, d_wrist, d_tips, d_ref, d_init, angle, d_track, stage2, action_sq) -> RewardInputs:
-    """A side's RewardInputs from its distances: (N,) tensors in `side_reward`, one row's numbers in the fused
+    """A side's RewardInputs from its distances: (N,) tensors in `row_reward`, one row's numbers in the fused
     kernel, which compiles this same code (sim/elementwise.py); `c` is `kernel_params(config)`. `d_ref` and `angle`
     are the object's distance from x̂_0 and rotation (rad) from q̂_0, or in stage 2 with `align_to_track` its rotation
     from q̂_i (the caller measures the one that applies; the distance is switched here)."""
@@ -169,6 +176,30 @@ def reward_inputs(c, d_wrist, d_tips, d_ref, d_init, angle, d_track, stage2, act
     bonus = where(within_succ, paid, False) if c.use_bonus else where(within_succ, False, False)
     return RewardInputs(d_wrist, d_tips, d_ref, d_init, d_quat, d_track, action_sq, paid, where(gate, paid, False),
                         bonus, stage2, where(stage2, True, True), gate, within_succ)
+
+
+def row_inputs(c, q, row, reference_pos, initial_pos, track_target, aim_quat, stage2, action) -> RewardInputs:
+    """RewardInputs of the rows `row` of a state read `q` (rows, QUANTITY_SIZE: its palm, tips, object pose and
+    grasp centre), against x̂_0 (`reference_pos`), x_0 (`initial_pos`), x̂_i (`track_target`), all (rows, 3), the
+    rotation the object is measured against (`aim_quat`, (rows, 4): q̂_0, or q̂_i in stage 2 with
+    `align_to_track`), the stage-2 flags (rows,) and the clipped actions (rows, joints).
+
+    `row` is one index in the fused kernel, which compiles this code, and `slice(None)` in torch.
+    """
+    cx, cy, cz = q[row, CENTRE], q[row, CENTRE + 1], q[row, CENTRE + 2]
+    d_wrist = distance(q[row, PALM], q[row, PALM + 1], q[row, PALM + 2], cx, cy, cz)
+    d_tips = 0.0
+    for t in range(NUM_TIPS):
+        tip = TIPS + 3 * t
+        d_tips += distance(q[row, tip], q[row, tip + 1], q[row, tip + 2], cx, cy, cz)
+    ox, oy, oz = q[row, OBJ_POS], q[row, OBJ_POS + 1], q[row, OBJ_POS + 2]
+    rx, ry, rz = reference_pos[row, 0], reference_pos[row, 1], reference_pos[row, 2]
+    d_init = distance(initial_pos[row, 0], initial_pos[row, 1], initial_pos[row, 2], rx, ry, rz)
+    d_track = distance(ox, oy, oz, track_target[row, 0], track_target[row, 1], track_target[row, 2])
+    angle = rotation_angle(q[row, OBJ_QUAT], q[row, OBJ_QUAT + 1], q[row, OBJ_QUAT + 2], q[row, OBJ_QUAT + 3],
+                           aim_quat[row, 0], aim_quat[row, 1], aim_quat[row, 2], aim_quat[row, 3])
+    return reward_inputs(c, d_wrist, d_tips, distance(ox, oy, oz, rx, ry, rz), d_init, angle, d_track, stage2[row],
+                         mean_square(action[row]))
 
 
 def _appro(f: RewardInputs, c: KernelParams):
@@ -227,36 +258,13 @@ def scale_values(config: RewardConfig) -> tuple[float, ...]:
     return tuple(float(getattr(config.scales, t.name)) for t in TERMS)
 
 
-def side_reward(config: RewardConfig, *, wrist_pos: Tensor, fingertip_pos: Tensor, grasp_centre: Tensor,
-                object_pos: Tensor, object_quat: Tensor, reference_pos: Tensor, reference_quat: Tensor,
-                initial_pos: Tensor, track_target: Tensor, stage2: Tensor, action: Tensor,
-                geometric_centre: Tensor | None = None, track_quat: Tensor | None = None) -> dict[str, Tensor]:
-    """Reward terms of one side for N envs.
-
-    Shapes: wrist_pos, grasp_centre, geometric_centre, object_pos, reference_pos (x̂_0), initial_pos (x_0)
-    and track_target (x̂_i) (N, 3); fingertip_pos (N, m, 3); object_quat, reference_quat and track_quat (q̂_i,
-    needed with `align_to_track`) (N, 4) w-x-y-z; stage2 (N,) bool; action (N, joints), the side's clipped action.
-    Every returned tensor has shape (N,).
-    """
-    c = config
-    if c.use_grasp_centre:
-        centre = grasp_centre
-    elif geometric_centre is None:
-        raise ValueError("use_grasp_centre=False needs geometric_centre")
-    else:
-        centre = geometric_centre
-
-    stage2 = stage2.to(torch.bool)
-    if c.align_to_track:
-        if track_quat is None:
-            raise ValueError("align_to_track=True needs track_quat")
-        reference_quat = torch.where(stage2[:, None], track_quat, reference_quat)
-    params = kernel_params(c)
-    f = reward_inputs(
-        params, d_wrist=distances(wrist_pos, centre), d_tips=distances(fingertip_pos, centre.unsqueeze(-2)).sum(-1),
-        d_ref=distances(object_pos, reference_pos), d_init=distances(initial_pos, reference_pos),
-        angle=rotation_angles(object_quat, reference_quat), d_track=distances(object_pos, track_target),
-        stage2=stage2, action_sq=action.square().mean(-1))
+def row_reward(config: RewardConfig, q: Tensor, *, reference_pos: Tensor, initial_pos: Tensor, track_target: Tensor,
+               aim_quat: Tensor, stage2: Tensor, action: Tensor) -> dict[str, Tensor]:
+    """Reward terms of every row of a state read `q` (rows, QUANTITY_SIZE), as (rows,) tensors: each term as paid
+    after ablations, r_align, r_total and the diagnostics (`row_inputs` says what the other arguments hold)."""
+    params = kernel_params(config)
+    f = row_inputs(params, q, slice(None), reference_pos, initial_pos, track_target, aim_quat, stage2.to(torch.bool),
+                   action)
     out, align, track = {}, torch.zeros_like(f.d_ref), torch.zeros_like(f.d_ref)
     for term, scale in zip(TERMS, params.scales, strict=True):
         value = term.value(f, params) * getattr(f, term.paid)
@@ -269,6 +277,42 @@ def side_reward(config: RewardConfig, *, wrist_pos: Tensor, fingertip_pos: Tenso
             track = track + scale * value
     diagnostics = ("d_wrist", "d_tips", "d_ref", "d_init", "d_quat", "d_track", "gate", "within_succ")
     return {**out, "r_align": align, "r_total": align + track, **{name: getattr(f, name) for name in diagnostics}}
+
+
+def aim_rotation(config: RewardConfig, stage2: Tensor, reference_quat: Tensor, track_quat: Tensor | None) -> Tensor:
+    """The rotation D_quat measures the object against, per row: q̂_0, or q̂_i in stage 2 with `align_to_track`."""
+    if not config.align_to_track:
+        return reference_quat
+    if track_quat is None:
+        raise ValueError("align_to_track=True needs track_quat")
+    return torch.where(stage2.to(torch.bool)[:, None], track_quat, reference_quat)
+
+
+def side_reward(config: RewardConfig, *, wrist_pos: Tensor, fingertip_pos: Tensor, grasp_centre: Tensor,
+                object_pos: Tensor, object_quat: Tensor, reference_pos: Tensor, reference_quat: Tensor,
+                initial_pos: Tensor, track_target: Tensor, stage2: Tensor, action: Tensor,
+                geometric_centre: Tensor | None = None, track_quat: Tensor | None = None) -> dict[str, Tensor]:
+    """Reward terms of one side for N envs, from named tensors: `row_reward` of a state read holding them.
+
+    Shapes: wrist_pos, grasp_centre, geometric_centre, object_pos, reference_pos (x̂_0), initial_pos (x_0)
+    and track_target (x̂_i) (N, 3); fingertip_pos (N, NUM_TIPS, 3); object_quat, reference_quat and track_quat
+    (q̂_i, needed with `align_to_track`) (N, 4) w-x-y-z; stage2 (N,) bool; action (N, joints), the side's clipped
+    action. Every returned tensor has shape (N,).
+    """
+    if config.use_grasp_centre:
+        centre = grasp_centre
+    elif geometric_centre is None:
+        raise ValueError("use_grasp_centre=False needs geometric_centre")
+    else:
+        centre = geometric_centre
+    n = object_pos.shape[0]
+    q = torch.zeros(n, QUANTITY_SIZE, dtype=object_pos.dtype, device=object_pos.device)
+    q[:, PALM : PALM + 3], q[:, TIPS : TIPS + 3 * NUM_TIPS] = wrist_pos, fingertip_pos.reshape(n, 3 * NUM_TIPS)
+    q[:, OBJ_POS : OBJ_POS + 3], q[:, OBJ_QUAT : OBJ_QUAT + 4], q[:, CENTRE : CENTRE + 3] = (object_pos, object_quat,
+                                                                                         centre)
+    return row_reward(config, q, reference_pos=reference_pos, initial_pos=initial_pos, track_target=track_target,
+                      aim_quat=aim_rotation(config, stage2, reference_quat, track_quat), stage2=stage2,
+                      action=action)
 
 
 CHOICES = {name: get_args(hint) for name, hint in get_type_hints(RewardConfig).items() if get_args(hint)}
