@@ -8,15 +8,17 @@ numba-compiled pass over the envs, writing into numpy arrays that torch views wi
 Not repeated here, but compiled from the torch path's own functions (`_scalar_version`: the same code, the
 primitives of sim/elementwise.py rebound to scalar ones):
 - the reward terms and their weights (`reward.TERMS`, looped over by index; their parameters `reward.kernel_params`,
-  generated from RewardConfig's fields) and the gates and masks they are paid under (`reward.reward_inputs`);
+  generated from RewardConfig's fields), their inputs measured from the state read (`reward.row_inputs`) and the
+  gates and masks they are paid under (`reward.reward_inputs`);
 - the stage machine and its clocks (`stages.stage_transition`, `raw_tracking_index`, `tracking_index`,
   `reference_frame`);
 - the metrics' per-threshold clocks (`metrics.threshold_clock`, `commit_index`);
 - the early terminations (sim/terminations.py);
 - the vector maths of the state read and of every distance and angle (sim/vector_math.py);
 - the observation rows (`observations.write_observation`).
-What is left here is the loop over the envs and where each row's inputs sit in the physics' arrays. The torch path
-(`BimanualEnv._read`, `reward.side_reward`, `BimanualEnv._observations`) runs on the Warp backend and with
+What is left here is the loop over the envs, where each row's inputs sit in the physics' arrays, and the sums and
+gathers torch writes as one call. The torch path
+(`BimanualEnv._read`, `reward.row_reward`, `BimanualEnv._observations`) runs on the Warp backend and with
 `EnvConfig.fused_cpu_step=False`; tests/test_fused_step.py steps both side by side on real tasks and every ablation
 switch, and tests/test_elementwise.py compares each shared function, torch batch against compiled row.
 
