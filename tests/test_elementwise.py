@@ -68,7 +68,7 @@ def test_the_reward_gates_and_masks_are_one_definition(changes):
     uniform = lambda high: high * torch.rand(n, generator=g, dtype=torch.float64)  # noqa: E731
     inputs = dict(d_wrist=uniform(0.25), d_tips=uniform(0.9), d_ref=uniform(0.2), d_init=uniform(0.3),
                   angle=uniform(3.1), d_track=uniform(0.2), stage2=torch.rand(n, generator=g) < 0.5,
-                  action_sq=uniform(1.0))
+                  action_sq=uniform(1.0), object_speed=uniform(0.5))
     batched = reward_inputs(params, **inputs)
     for i in range(n):
         row = fused_step._reward_inputs(params, *(v[i].item() for v in inputs.values()))

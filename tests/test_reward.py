@@ -252,6 +252,22 @@ def test_the_action_term_prices_every_step_away_from_zero_action_with_its_own_we
     assert value(side_reward(ablated, **scene()), "r_action") == pytest.approx(-0.3125)
 
 
+def test_the_object_speed_term_prices_a_moving_object_in_stage_1_only():
+    """r_object_speed = −‖v‖ (a term with its own input, measured from the state read in reward.row_inputs): weight
+    0 by default, paid in stage 1 only, inside r_align."""
+    moving = dict(object_linvel=t((0.3, 0.0, 0.4)))
+    weighted = RewardConfig(scales=RewardScales(object_speed=2.0))
+    assert value(side_reward(RewardConfig(), **scene(**moving)), "r_object_speed") == 0.0  # stage 2
+    before = dict(stage2=torch.tensor([False]))
+    base = side_reward(RewardConfig(), **scene(**before, **moving))
+    out = side_reward(weighted, **scene(**before, **moving))
+    assert value(out, "r_object_speed") == pytest.approx(-0.5)
+    assert value(out, "r_align") == pytest.approx(value(base, "r_align") - 1.0)
+    assert value(side_reward(weighted, **scene(**before)), "r_object_speed") == 0.0  # at rest
+    ablated = RewardConfig(scales=RewardScales(object_speed=2.0), use_stage1=False)
+    assert value(side_reward(ablated, **scene(**before, **moving)), "r_object_speed") == 0.0
+
+
 def test_the_kernel_parameters_are_generated_from_every_config_field():
     from dataclasses import fields
 

@@ -16,6 +16,8 @@ x_0 = the object's initial position in the simulator, x̂_i = current tracking t
 - r_action = −mean_j a_j², every step, added to r_total: the side's clipped action. In residual mode a = 0 is the
   replay, so this prices every departure from the reference (exploration noise included) and keeps a residual
   teacher near the replay unless leaving it pays (ours, not in the paper; weight 0 by default)
+- r_object_speed = −‖v‖ in stage 1 only, in r_align: the object's linear speed, which prices knocking it about on
+  the approach (ours, not in the paper; weight 0 by default)
 
 Stage 2 keeps r_align: the paper writes r_total = r_align + w_4 r_track for both stages, so after the
 switch r_lift and r_bonus still pull the object towards the *first* reference pose x̂_0 while r_track
@@ -56,7 +58,7 @@ from bidexhd.sim.observation_layout import NUM_TIPS, QUANTITY_OFFSETS, QUANTITY_
 from bidexhd.sim.vector_math import distance, rotation_angle
 
 CENTRE, PALM, TIPS = QUANTITY_OFFSETS["centre"], QUANTITY_OFFSETS["palm_pos"], QUANTITY_OFFSETS["tip0_pos"]
-OBJ_POS, OBJ_QUAT = QUANTITY_OFFSETS["obj_pos"], QUANTITY_OFFSETS["obj_quat"]
+OBJ_POS, OBJ_QUAT, OBJ_LINVEL = (QUANTITY_OFFSETS[name] for name in ("obj_pos", "obj_quat", "obj_linvel"))
 
 
 @dataclass(kw_only=True)
@@ -76,6 +78,9 @@ class RewardScales:
     action: float = 0.0
     """r_action in r_total (ours, not in the paper): off by default; e.g. 0.5 anchors a residual teacher at the
     replay."""
+    object_speed: float = 0.0
+    """r_object_speed in r_align, stage 1 only (ours, not in the paper): off by default; prices knocking the object
+    about on the approach."""
 
 
 @dataclass(kw_only=True)
@@ -145,6 +150,8 @@ class RewardInputs(NamedTuple):
     """‖x − x̂_i‖: object to its current tracking target."""
     action_sq: Tensor
     """mean_j a_j²: the side's clipped action of this step, squared and averaged over its joints."""
+    object_speed: Tensor
+    """‖v‖: the object's linear speed (m/s)."""
     stage1: Tensor
     """Mask: r_align is paid (stage 1, or stage 2 with align_in_stage2; never in the w/o stage-1 ablation)."""
     lift: Tensor
@@ -153,6 +160,8 @@ class RewardInputs(NamedTuple):
     """Mask: stage1, within ε_succ of x̂_0 and the bonus not ablated."""
     stage2: Tensor
     """Mask: the env is tracking."""
+    before_switch: Tensor
+    """Mask: stage 1 (never in the w/o stage-1 ablation), whatever `align_in_stage2` says."""
     always: Tensor
     """Mask: every step (the regularising terms)."""
     gate: Tensor
@@ -161,7 +170,7 @@ class RewardInputs(NamedTuple):
     """Mask: the object is within ε_succ of x̂_0 (of x̂_i with `align_to_track` in stage 2), paid or not."""
 
 
-def reward_inputs(c, d_wrist, d_tips, d_ref, d_init, angle, d_track, stage2, action_sq) -> RewardInputs:
+def reward_inputs(c, d_wrist, d_tips, d_ref, d_init, angle, d_track, stage2, action_sq, object_speed) -> RewardInputs:
     """A side's RewardInputs from its distances: (N,) tensors in `row_reward`, one row's numbers in the fused
     kernel, which compiles this same code (sim/elementwise.py); `c` is `kernel_params(config)`. `d_ref` and `angle`
     are the object's distance from x̂_0 and rotation (rad) from q̂_0, or in stage 2 with `align_to_track` its rotation
@@ -174,8 +183,9 @@ def reward_inputs(c, d_wrist, d_tips, d_ref, d_init, angle, d_track, stage2, act
     paid = where(stage2, c.align_in_stage2 and c.use_stage1, c.use_stage1)
     within_succ = d_ref <= c.eps_succ
     bonus = where(within_succ, paid, False) if c.use_bonus else where(within_succ, False, False)
-    return RewardInputs(d_wrist, d_tips, d_ref, d_init, d_quat, d_track, action_sq, paid, where(gate, paid, False),
-                        bonus, stage2, where(stage2, True, True), gate, within_succ)
+    return RewardInputs(d_wrist, d_tips, d_ref, d_init, d_quat, d_track, action_sq, object_speed, paid,
+                        where(gate, paid, False), bonus, stage2, where(stage2, False, c.use_stage1),
+                        where(stage2, True, True), gate, within_succ)
 
 
 def row_inputs(c, q, row, reference_pos, initial_pos, track_target, aim_quat, stage2, action) -> RewardInputs:
@@ -198,8 +208,9 @@ def row_inputs(c, q, row, reference_pos, initial_pos, track_target, aim_quat, st
     d_track = distance(ox, oy, oz, track_target[row, 0], track_target[row, 1], track_target[row, 2])
     angle = rotation_angle(q[row, OBJ_QUAT], q[row, OBJ_QUAT + 1], q[row, OBJ_QUAT + 2], q[row, OBJ_QUAT + 3],
                            aim_quat[row, 0], aim_quat[row, 1], aim_quat[row, 2], aim_quat[row, 3])
+    speed = distance(q[row, OBJ_LINVEL], q[row, OBJ_LINVEL + 1], q[row, OBJ_LINVEL + 2], 0.0, 0.0, 0.0)
     return reward_inputs(c, d_wrist, d_tips, distance(ox, oy, oz, rx, ry, rz), d_init, angle, d_track, stage2[row],
-                         mean_square(action[row]))
+                         mean_square(action[row]), speed)
 
 
 def _appro(f: RewardInputs, c: KernelParams):
@@ -227,6 +238,10 @@ def _action(f: RewardInputs, c: KernelParams):
     return -f.action_sq
 
 
+def _object_speed(f: RewardInputs, c: KernelParams):
+    return -f.object_speed
+
+
 class Term(NamedTuple):
     name: str
     """r_<name> in the results and in info["reward_terms"]; its weight is RewardScales.<name>."""
@@ -245,6 +260,7 @@ TERMS = (
     Term("contact", _contact, "stage1", "align"),
     Term("track", _track, "stage2", "total"),
     Term("action", _action, "always", "total"),
+    Term("object_speed", _object_speed, "before_switch", "align"),
 )
 """Every reward term, in the order the scales, the results and the fused kernel's output rows follow."""
 TERM_KEYS = (*(f"r_{t.name}" for t in TERMS), "r_align", "r_total")
@@ -291,13 +307,14 @@ def aim_rotation(config: RewardConfig, stage2: Tensor, reference_quat: Tensor, t
 def side_reward(config: RewardConfig, *, wrist_pos: Tensor, fingertip_pos: Tensor, grasp_centre: Tensor,
                 object_pos: Tensor, object_quat: Tensor, reference_pos: Tensor, reference_quat: Tensor,
                 initial_pos: Tensor, track_target: Tensor, stage2: Tensor, action: Tensor,
-                geometric_centre: Tensor | None = None, track_quat: Tensor | None = None) -> dict[str, Tensor]:
+                geometric_centre: Tensor | None = None, track_quat: Tensor | None = None,
+                object_linvel: Tensor | None = None) -> dict[str, Tensor]:
     """Reward terms of one side for N envs, from named tensors: `row_reward` of a state read holding them.
 
     Shapes: wrist_pos, grasp_centre, geometric_centre, object_pos, reference_pos (x̂_0), initial_pos (x_0)
     and track_target (x̂_i) (N, 3); fingertip_pos (N, NUM_TIPS, 3); object_quat, reference_quat and track_quat
     (q̂_i, needed with `align_to_track`) (N, 4) w-x-y-z; stage2 (N,) bool; action (N, joints), the side's clipped
-    action. Every returned tensor has shape (N,).
+    action; object_linvel (N, 3) (None: at rest). Every returned tensor has shape (N,).
     """
     if config.use_grasp_centre:
         centre = grasp_centre
@@ -310,6 +327,8 @@ def side_reward(config: RewardConfig, *, wrist_pos: Tensor, fingertip_pos: Tenso
     q[:, PALM : PALM + 3], q[:, TIPS : TIPS + 3 * NUM_TIPS] = wrist_pos, fingertip_pos.reshape(n, 3 * NUM_TIPS)
     q[:, OBJ_POS : OBJ_POS + 3], q[:, OBJ_QUAT : OBJ_QUAT + 4], q[:, CENTRE : CENTRE + 3] = (object_pos, object_quat,
                                                                                          centre)
+    if object_linvel is not None:
+        q[:, OBJ_LINVEL : OBJ_LINVEL + 3] = object_linvel
     return row_reward(config, q, reference_pos=reference_pos, initial_pos=initial_pos, track_target=track_target,
                       aim_quat=aim_rotation(config, stage2, reference_quat, track_quat), stage2=stage2,
                       action=action)
