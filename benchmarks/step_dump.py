@@ -3,8 +3,9 @@
 `dump` steps the first Train tasks with fixed random actions in four configurations (default; residual with the
 pre-shaped approach; the gate / D_quat / align_to_track / track_termination switches with targets observed; w/o
 stage 1 with feedforward), on the fused and the torch path, and saves every observation, reward, reward term and
-termination flag. `compare` reports, per configuration and path, how many arrays differ between two dumps and by
-how much, and the largest gap between the fused and the torch path of each dump.
+termination flag. `compare` reports, per configuration and path, how many of the arrays both dumps hold differ and by
+how much, the arrays only one holds (a reward term the other version lacks), and the largest gap between the fused
+and the torch path of each dump.
 
     PYTHONPATH=<old src> .venv/bin/python benchmarks/step_dump.py dump before.npz
     .venv/bin/python benchmarks/step_dump.py dump after.npz
@@ -63,10 +64,12 @@ def dump(taskset_path: str, out: str, num_tasks: int, steps: int) -> None:
 
 def compare(first: str, second: str) -> None:
     a, b = np.load(first), np.load(second)
-    if set(a.files) != set(b.files):
-        raise SystemExit(f"the dumps hold different arrays ({len(a.files)} and {len(b.files)})")
+    for label, only in ((first, set(a.files) - set(b.files)), (second, set(b.files) - set(a.files))):
+        if only:  # e.g. a reward term one of the versions does not have
+            names = sorted({key.split("/")[3] for key in only})
+            print(f"only in {label}: {len(only)} arrays ({', '.join(names)})")
     total, unequal, worst = collections.Counter(), collections.Counter(), collections.defaultdict(float)
-    for key in a.files:
+    for key in sorted(set(a.files) & set(b.files)):
         group = tuple(key.split("/")[:2])
         total[group] += 1
         if not np.array_equal(a[key], b[key]):
