@@ -537,8 +537,8 @@ class BimanualEnv:
         values = self._stack(sensors[:, self._sensor_index])
         grasp_local = (self.task_data.grasp_centre_local if self.config.reward.use_grasp_centre
                        else self.task_data.geometric_centre_local)
-        pos, quat = (values[:, SENSOR_OFFSETS[name] : SENSOR_OFFSETS[name] + width] for name, width in SENSOR_BLOCKS
-                     if name in ("obj_pos", "obj_quat"))
+        pos = values[:, SENSOR_OFFSETS["obj_pos"] : SENSOR_OFFSETS["obj_pos"] + 3]
+        quat = values[:, SENSOR_OFFSETS["obj_quat"] : SENSOR_OFFSETS["obj_quat"] + 4]
         self._quantities = quantity_views(torch.cat(
             (scaled_joint(self._stack(qpos[:, self._qpos_index]), self._low_rows, self._span_rows),
              self._stack(qvel[:, self._dof_index]) * self.config.velocity_scale, values,
