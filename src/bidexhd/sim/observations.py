@@ -66,12 +66,11 @@ def write_observation(obs, row, q, onehot, prev_action, aim, stage2, include_tar
     start += JOINTS
     if not include_targets:
         return
-    centre = q[row, CENTRE : CENTRE + 3]
-    obs[row, start + T_PALM : start + T_PALM + 3] = centre - q[row, PALM : PALM + 3]
-    for t in range(NUM_TIPS):
-        column = start + T_TIPS + 3 * t
-        obs[row, column : column + 3] = centre - q[row, TIPS + 3 * t : TIPS + 3 * t + 3]
-    obs[row, start + T_REFERENCE : start + T_REFERENCE + 3] = aim[row, 0:3] - q[row, OBJ_POS : OBJ_POS + 3]
+    for k in range(3):  # by component: a slice difference would allocate an array per row in the kernel
+        obs[row, start + T_PALM + k] = q[row, CENTRE + k] - q[row, PALM + k]
+        for t in range(NUM_TIPS):
+            obs[row, start + T_TIPS + 3 * t + k] = q[row, CENTRE + k] - q[row, TIPS + 3 * t + k]
+        obs[row, start + T_REFERENCE + k] = aim[row, k] - q[row, OBJ_POS + k]
     obs[row, start + T_STAGE2] = where(stage2[row], 1.0, 0.0)
 
 
