@@ -24,7 +24,7 @@ from torch import Tensor
 
 from bidexhd.sim.observation_layout import student_layout
 from bidexhd.sim.task_tensors import SIDE_OBJECT, SIDES
-from bidexhd.sim.torch_rotations import quat_rotate
+from bidexhd.sim.vector_math import posed_points
 
 K_CHOICES = (0, 1, 2, 5)
 
@@ -65,7 +65,7 @@ class StudentObservations:
         index = torch.randint(pool, (self.surface.shape[0], self.num_points), generator=self._generator,
                               device=self.surface.device)
         local = self.surface[self._rows[:, None], index]
-        points = quat_rotate(obj_quat[:, None], local) + obj_pos[:, None]
+        points = posed_points(obj_pos[:, None], obj_quat[:, None], local)
         if self.noise > 0:
             points = points + self.noise * torch.randn(points.shape, generator=self._generator, device=points.device)
         return points
