@@ -63,9 +63,9 @@ def _applied_controls(env: BimanualEnv, actions: list[dict[str, torch.Tensor]], 
     """The ctrl arrays env.step hands the physics for `actions` from reset(seed) (smoothed joint targets)."""
     applied, step = [], env.physics.step
 
-    def recording(ctrl):
+    def recording(ctrl, **options):
         applied.append(ctrl.copy())
-        return step(ctrl)
+        return step(ctrl, **options)
 
     env.physics.step = recording
     try:
