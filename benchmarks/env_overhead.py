@@ -21,7 +21,7 @@ from bidexhd.sim.reward import RewardConfig, side_reward
 from bidexhd.tasks.taskset import TaskSet
 
 STAGES = {False: ("_controls", "_read", "_rewards", "_fell", "_observations"),
-          True: ("_controls", "step_physics", "_observations")}  # step_physics: the kernel, physics stubbed
+          True: ("_controls", "_post_step", "_observations")}
 
 
 def stage_costs(taskset: TaskSet, num_envs: int, repeats: int, fused: bool) -> dict[str, float]:
@@ -34,17 +34,10 @@ def stage_costs(taskset: TaskSet, num_envs: int, repeats: int, fused: bool) -> d
     env.reset(seed=0)
     for action in actions[:5]:
         env.step(action)
-    def stepped(ctrl, after_share=None):
-        blown = np.zeros(num_envs, dtype=bool)
-        if after_share is not None:
-            after_share(np.arange(num_envs), blown)
-        return blown
-
-    env.physics.step = stepped
+    env.physics.step = lambda ctrl: np.zeros(num_envs, dtype=bool)
     times: dict[str, list[float]] = {name: [] for name in ("step", *STAGES[fused])}
     for name in STAGES[fused]:
-        owner = env._fused if name == "step_physics" else env
-        method = getattr(owner, name)
+        method = getattr(env, name)
 
         def timed(*args, _method=method, _name=name, **kwargs):
             start = time.perf_counter()
@@ -52,7 +45,7 @@ def stage_costs(taskset: TaskSet, num_envs: int, repeats: int, fused: bool) -> d
             times[_name].append(time.perf_counter() - start)
             return out
 
-        setattr(owner, name, timed)
+        setattr(env, name, timed)
     for _ in range(repeats):
         for action in actions:
             start = time.perf_counter()

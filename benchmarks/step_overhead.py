@@ -1,8 +1,7 @@
 """The env's own work per control step, apart from the physics (BENCHMARKS.md, issue 14, session 19).
 
 Two measures that the machine's noise disturbs less than `bench env`'s env/raw ratio:
-- `own`: env.step minus the physics step inside it, median over the steps (since session 20 the physics step
-  includes the post-step kernel, which runs in the physics' threads, so `own` is the work outside that call);
+- `own`: env.step minus the physics step inside it, median over the steps;
 - `kernel`: the fused post-step alone (`fused_step.post_step`) on the env's state, fastest of 15 batches of 100 calls.
 
     PYTHONPATH=<src> .venv/bin/python benchmarks/step_overhead.py --num-envs 16 64 256
@@ -19,15 +18,17 @@ import torch
 
 
 def measure(taskset, num_envs: int, steps: int) -> tuple[float, float]:
+    from bidexhd.sim import fused_step as kernel
     from bidexhd.sim.env import BimanualEnv
     from bidexhd.sim.env_config import EnvConfig
+    from bidexhd.sim.observation_layout import QUANTITY_SIZE
 
     env = BimanualEnv(taskset, num_envs, nthread=2, config=EnvConfig(), tasks=taskset.select())
     physics_step, spent = env.physics.step, []
 
-    def timed(ctrl, **options):
+    def timed(ctrl):
         start = time.perf_counter()
-        blown = physics_step(ctrl, **options)
+        blown = physics_step(ctrl)
         spent.append(time.perf_counter() - start)
         return blown
 
@@ -41,19 +42,20 @@ def measure(taskset, num_envs: int, steps: int) -> tuple[float, float]:
         env.step(actions)
         if step >= 20:  # after the warm-up
             own.append(time.perf_counter() - start - spent[-1])
-    f, n = env._fused, num_envs
-    out, envs, blown = f._outputs(), np.arange(n), np.zeros(n, np.bool_)
-    f._episode_step = env.episode_step.numpy().copy()  # the timed calls advance a copy of the episode clock
-
-    def post_step():
-        return f._kernel(True, envs, out, blown)
-
-    post_step()
+    f = env._fused
+    rows, size, n = 2 * num_envs, env.observation_size, num_envs
+    out = kernel.Outputs(np.empty((rows, QUANTITY_SIZE), np.float32), np.empty((rows, size), np.float32),
+                         np.zeros((2, len(kernel.TERM_KEYS), n), np.float32), np.zeros((n, 1), np.bool_),
+                         np.zeros((n, 1), np.bool_))
+    arguments = (True, env.physics.state, env.physics.sensordata, f.params, f.layout, f.task, f.stages, f.metrics,
+                 env.prev_action.numpy(), out, np.zeros(n, np.bool_), env.episode_step.numpy().copy(),
+                 env.episode_limit.numpy(), f.reference)
+    kernel.post_step(*arguments)
     batches = []
     for _ in range(15):
         start = time.perf_counter()
         for _ in range(100):
-            post_step()
+            kernel.post_step(*arguments)
         batches.append((time.perf_counter() - start) / 100)
     env.close()
     return statistics.median(own), min(batches)

@@ -63,9 +63,9 @@ def _applied_controls(env: BimanualEnv, actions: list[dict[str, torch.Tensor]], 
     """The ctrl arrays env.step hands the physics for `actions` from reset(seed) (smoothed joint targets)."""
     applied, step = [], env.physics.step
 
-    def recording(ctrl, **options):
+    def recording(ctrl):
         applied.append(ctrl.copy())
-        return step(ctrl, **options)
+        return step(ctrl)
 
     env.physics.step = recording
     try:

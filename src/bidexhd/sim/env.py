@@ -271,11 +271,8 @@ class BimanualEnv:
         self._apply_assist()
         if self._guide is not None:
             self._guide_objects()
-        if self._fused is not None:
-            terms, terminated, truncated, any_done, blown = self._fused.step_physics(ctrl)
-        else:
-            blown = self.physics.step(ctrl)  # numpy (cpu) or a device tensor (warp)
-            terms, terminated, truncated, any_done = self._post_step(blown)
+        blown = self.physics.step(ctrl)  # numpy (cpu) or a device tensor (warp)
+        terms, terminated, truncated, any_done = self._post_step(blown)
         if self._switch_pool is not None:
             self._record_switches()
         info = {"reward_terms": terms, "blowups": int(blown.sum())}
@@ -550,8 +547,9 @@ class BimanualEnv:
 
     def _post_step(self, blown: np.ndarray | Tensor) -> tuple[dict[str, dict[str, Tensor]], Tensor, Tensor, bool]:
         """After the physics: advance the episode clock, stages and metrics, score the reward; (reward terms by
-        side, terminated (N, 1), truncated (N, 1), whether any episode ends). The fused CPU step does this inside
-        the physics' threads instead (FusedPostStep.step_physics)."""
+        side, terminated (N, 1), truncated (N, 1), whether any episode ends)."""
+        if self._fused is not None:
+            return self._fused.run(advance=True, blown=blown)
         self.episode_step += 1
         terms = self._rewards(self._read())
         terminated = (self.stages.finished(self.task_data.track_length) | self._fell() | self._off_track()

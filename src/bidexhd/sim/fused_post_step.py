@@ -47,46 +47,26 @@ class FusedPostStep:
         self._episode_limit = env.episode_limit.numpy()
         self._shapes = (2 * n, env.observation_size, n)
         self._episode_step, self._no_blow_up = env.episode_step.numpy(), np.zeros(n, np.bool_)
-        self._all_envs = np.arange(n)
         self.observations: Tensor | None = None
         self._quantities: np.ndarray | None = None
 
-    def step_physics(self, ctrl: np.ndarray) -> tuple[dict, Tensor, Tensor, bool, np.ndarray]:
-        """Step the physics with MuJoCo controls `ctrl` and run the kernel on each thread's worlds as soon as they
-        are stepped, in that thread: reward terms {name: {side: (N,)}}, terminated and truncated (N, 1) bool,
-        whether any episode ends, and the physics' blow-up mask (N,)."""
-        out, done = self._outputs(), []
-
-        def after_share(env_ids: np.ndarray, blown: np.ndarray) -> None:
-            done.append(self._kernel(True, env_ids, out, blown))
-
-        blown = self.env.physics.step(ctrl, after_share=after_share)
-        return (*self._publish(out), sum(done) > 0, blown)
-
-    def run(self, advance: bool) -> None:
-        """The kernel on every env in this thread; with `advance` False (after restarts) only the observations are
-        refreshed from the current state (its reward terms and terminations are then not meaningful)."""
-        out = self._outputs()
-        self._kernel(advance, self._all_envs, out, self._no_blow_up)
-        self._publish(out)
-
-    def _outputs(self) -> kernel.Outputs:
+    def run(self, advance: bool, blown: np.ndarray | None = None) -> tuple[dict, Tensor, Tensor, bool]:
+        """Run the kernel on the physics' current state: reward terms {name: {side: (N,)}}, terminated and
+        truncated (N, 1) bool, whether any episode ends; with `advance` False only the observations are
+        refreshed (the rest is then not meaningful)."""
         rows, size, n = self._shapes
-        return kernel.Outputs(np.empty((rows, QUANTITY_SIZE), np.float32), np.empty((rows, size), np.float32),
-                              np.zeros((2, len(kernel.TERM_KEYS), n), np.float32), np.zeros((n, 1), np.bool_),
-                              np.zeros((n, 1), np.bool_))
-
-    def _kernel(self, advance: bool, env_ids: np.ndarray, out: kernel.Outputs, blown: np.ndarray) -> int:
+        out = kernel.Outputs(np.empty((rows, QUANTITY_SIZE), np.float32), np.empty((rows, size), np.float32),
+                             np.zeros((2, len(kernel.TERM_KEYS), n), np.float32), np.zeros((n, 1), np.bool_),
+                             np.zeros((n, 1), np.bool_))
         env = self.env
-        return kernel.post_step(advance, env_ids, env.physics.state, env.physics.sensordata, self.params,
-                                self.layout, self.task, self.stages, self.metrics, env.prev_action.numpy(), out,
-                                blown, self._episode_step, self._episode_limit, self.reference)
-
-    def _publish(self, out: kernel.Outputs) -> tuple[dict, Tensor, Tensor]:
+        done = kernel.post_step(advance, env.physics.state, env.physics.sensordata, self.params, self.layout,
+                                self.task, self.stages, self.metrics, env.prev_action.numpy(), out,
+                                self._no_blow_up if blown is None else blown, self._episode_step,
+                                self._episode_limit, self.reference)
         self.observations, self._quantities = torch.from_numpy(out.observations), out.quantities
         left, right = (side.unbind(0) for side in torch.from_numpy(out.terms))  # one call makes all six views
         by_side = {name: {"left": a, "right": b} for name, a, b in zip(kernel.TERM_KEYS, left, right, strict=True)}
-        return by_side, torch.from_numpy(out.terminated), torch.from_numpy(out.truncated)
+        return by_side, torch.from_numpy(out.terminated), torch.from_numpy(out.truncated), done > 0
 
     def current_observations(self) -> Tensor:
         """The observations (2N, size) of the physics' current state: the last run's, or a fresh read after

@@ -369,20 +369,19 @@ def _write_feedforward(ref, st, env, n):
             ref.next[env, side * JOINTS + j] = ref.track[row, ahead, j] - ref.track[row, origin, j] if moved else 0.0
 
 
-@numba.njit(cache=True, nogil=True)
-def post_step(advance, envs, state, sensors, p, lay, task, st, me, prev_action, out, blown, episode_step,
-              episode_length, reference):
-    """After the physics, for the envs `envs` (each call touches only their rows, so the physics' threads run it on
-    their own worlds side by side): read every row, and with `advance` move the stage machine, the metrics and the
-    episode clock one step, score the reward and decide terminations; then write the observations. Without
-    `advance` (after resets) only the read and the observations happen, from the current stage state. Returns the
-    number of these envs whose episode ends now."""
+@numba.njit(cache=True)
+def post_step(advance, state, sensors, p, lay, task, st, me, prev_action, out, blown, episode_step, episode_length,
+              reference):
+    """After the physics: read every row, and with `advance` move the stage machine, the metrics and the episode
+    clock one step, score the reward and decide terminations; then write the observations. Without `advance`
+    (after resets) only the read and the observations happen, from the current stage state. Returns the number
+    of envs whose episode ends now."""
     n, done = task.track_length.shape[0], 0
     d_ref = np.empty(2)
     # per row, the targets the shared row functions read (reward.row_inputs, observations.write_observation)
     stage2_rows, track_targets = np.empty(2 * n, np.bool_), np.empty((2 * n, 3), np.float32)
     aims, quat_aims = np.empty((2 * n, 3), np.float32), np.empty((2 * n, 4), np.float32)
-    for env in envs:
+    for env in range(n):
         for side in range(2):
             row = side * n + env
             _read_row(state, sensors, env, side, lay, task, row, out.quantities, p.velocity_scale)

@@ -10,7 +10,7 @@ act, ...) and the sensor values after the last substep are kept as (num_envs, ·
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -83,7 +83,6 @@ class BatchedPhysics:
         self.sensordata = np.zeros((self.num_envs, first.nsensordata))
         self.timestep = np.array([m.opt.timestep for m in self.models])
         self.threads = make_chunks(self.models, substeps, max(1, nthread))
-        self._share_ids = [np.concatenate([chunk.env_ids for chunk in chunks]) for chunks in self.threads]
         # the calling thread runs the first share itself; the pool runs the others
         self._pool = ThreadPoolExecutor(len(self.threads) - 1) if len(self.threads) > 1 else None
         self._ctrl = np.zeros((self.num_envs, first.nu))
@@ -117,35 +116,19 @@ class BatchedPhysics:
             self.state[chunk.env_ids] = chunk.state_out[:, -1]
             self.sensordata[chunk.env_ids] = chunk.sensor_out[:, -1]
 
-    def step(self, ctrl: np.ndarray, after_share: Callable[[np.ndarray, np.ndarray], None] | None = None
-             ) -> np.ndarray:
-        """Advance every world; return a bool mask of worlds whose physics blew up (state left as is).
-
-        `after_share(env_ids, blown)`, if given, runs in each thread right after that thread's worlds are stepped,
-        with their ids and the blow-up mask (filled in for those ids): the CPU env's post-step kernel runs there,
-        in parallel and while those worlds' state is still in that core's cache (BENCHMARKS.md, session 20)."""
+    def step(self, ctrl: np.ndarray) -> np.ndarray:
+        """Advance every world; return a bool mask of worlds whose physics blew up (state left as is)."""
         time_before = self.state[:, 0].copy()
         self._ctrl[:] = ctrl
-        blown = np.zeros(self.num_envs, dtype=bool)
-        shares = list(zip(self.threads, self._share_ids, strict=True))
-        futures = [self._pool.submit(self._run_share, *share, time_before, blown, after_share)
-                   for share in shares[1:]] if self._pool else []
-        self._run_share(*shares[0], time_before, blown, after_share)
+        futures = [self._pool.submit(self._run, chunks) for chunks in self.threads[1:]] if self._pool else []
+        self._run(self.threads[0])
         for future in futures:
             future.result()
-        return blown
-
-    def _run_share(self, chunks: list[_Chunk], env_ids: np.ndarray, time_before: np.ndarray, blown: np.ndarray,
-                   after_share: Callable[[np.ndarray, np.ndarray], None] | None) -> None:
-        self._run(chunks)
-        state = self.state[env_ids]
-        finite = np.isfinite(state).all(axis=1) & np.isfinite(self.sensordata[env_ids]).all(axis=1)
+        finite = np.isfinite(self.state).all(axis=1) & np.isfinite(self.sensordata).all(axis=1)
         # MuJoCo resets a diverging world to qpos0 and time 0 by itself: a clock that went back is a blow-up.
-        went_back = state[:, 0] < time_before[env_ids] + 0.5 * self.substeps * self.timestep[env_ids]
-        too_fast = np.abs(np.nan_to_num(state[:, self.qvel_slice], nan=np.inf)).max(axis=1) > self.max_qvel
-        blown[env_ids] = ~finite | went_back | too_fast
-        if after_share is not None:
-            after_share(env_ids, blown)
+        went_back = self.state[:, 0] < time_before + 0.5 * self.substeps * self.timestep
+        too_fast = np.abs(np.nan_to_num(self.qvel, nan=np.inf)).max(axis=1) > self.max_qvel
+        return ~finite | went_back | too_fast
 
     def apply_forces(self, qfrc: np.ndarray) -> None:
         """Generalised forces (num_envs, nv) that every substep of the following steps applies (qfrc_applied; the
