@@ -30,11 +30,15 @@ def loose_config(**reward_changes) -> EnvConfig:
     return config
 
 
-def assert_same_rollout(config: EnvConfig, num_envs: int = 5, steps: int = 150) -> dict[str, int]:
-    """Step a fused and a torch env with the same actions; return counts of what the rollout went through."""
-    envs = [BimanualEnv(taskset(), num_envs, nthread=1, config=dataclasses.replace(config, fused_cpu_step=fused),
-                        tasks=taskset().tasks) for fused in (True, False)]
+def assert_same_rollout(config: EnvConfig, num_envs: int = 5, steps: int = 150, fused_threads: int = 1
+                        ) -> dict[str, int]:
+    """Step a fused and a torch env with the same actions; return counts of what the rollout went through. The
+    fused env steps its physics, and runs its kernel, in `fused_threads` threads; the torch env in one."""
+    envs = [BimanualEnv(taskset(), num_envs, nthread=threads, tasks=taskset().tasks,
+                        config=dataclasses.replace(config, fused_cpu_step=fused))
+            for fused, threads in ((True, fused_threads), (False, 1))]
     assert envs[0]._fused is not None and envs[1]._fused is None
+    assert envs[0].physics.nthread == fused_threads
     first = [env.reset(seed=2)[0] for env in envs]
     for side in ("left", "right"):
         torch.testing.assert_close(first[0][side], first[1][side], atol=2e-5, rtol=1e-5)
@@ -100,7 +104,8 @@ def assert_clock_is_the_env_clock(env: BimanualEnv, k: int, step: int) -> None:
 
 
 def test_the_fused_step_matches_the_torch_step_through_stages_metrics_and_resets():
-    seen = assert_same_rollout(loose_config())
+    """With two physics threads (worlds split over chunks and threads) against the torch step in one."""
+    seen = assert_same_rollout(loose_config(), fused_threads=2)
     # the comparison covered the paths that matter, not just stage 1, and thresholds on clocks of their own
     assert seen["stage2"] > 50 and seen["episodes"] >= 10 and seen["hits"] > 0 and seen["own_clocks"] > 20
 
