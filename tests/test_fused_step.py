@@ -33,7 +33,7 @@ def loose_config(**reward_changes) -> EnvConfig:
 def assert_same_rollout(config: EnvConfig, num_envs: int = 5, steps: int = 150, fused_threads: int = 1
                         ) -> dict[str, int]:
     """Step a fused and a torch env with the same actions; return counts of what the rollout went through. The
-    fused env steps its physics, and runs its kernel, in `fused_threads` threads; the torch env in one."""
+    fused env steps its physics in `fused_threads` threads, the torch env in one."""
     envs = [BimanualEnv(taskset(), num_envs, nthread=threads, tasks=taskset().tasks,
                         config=dataclasses.replace(config, fused_cpu_step=fused))
             for fused, threads in ((True, fused_threads), (False, 1))]
