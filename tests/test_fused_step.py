@@ -44,11 +44,15 @@ def assert_same_rollout(config: EnvConfig, num_envs: int = 5, steps: int = 150, 
         torch.testing.assert_close(first[0][side], first[1][side], atol=2e-5, rtol=1e-5)
     generator = torch.Generator().manual_seed(0)
     seen = {"stage2": 0, "episodes": 0, "hits": 0, "lifts": 0, "own_clocks": 0}
+    kept: list[tuple[torch.Tensor, torch.Tensor]] = []  # the fused env's last step's tensors and their copies
     succ = config.thresholds.index(config.reward.eps_succ)
     for step in range(steps):
         actions = {s: torch.rand(num_envs, 22, generator=generator) * 2 - 1 for s in ("left", "right")}
         pull_objects(envs, [1, 2][: num_envs - 1])
         fused, reference = (env.step(actions) for env in envs)
+        for tensor, copy in kept:  # the fused env reuses its buffers, but not the previous step's (skrl stores them)
+            assert torch.equal(tensor, copy), step
+        kept = [(t, t.clone()) for t in step_tensors(fused)]
         for side in ("left", "right"):
             for out in range(3):  # observations, rewards, terminated
                 torch.testing.assert_close(fused[out][side], reference[out][side], atol=2e-4, rtol=1e-4,
@@ -81,6 +85,13 @@ def assert_same_rollout(config: EnvConfig, num_envs: int = 5, steps: int = 150, 
     for env in envs:
         env.close()
     return seen
+
+
+def step_tensors(out: tuple) -> list[torch.Tensor]:
+    """Every tensor of one `BimanualEnv.step` result: observations, rewards, flags and reward terms."""
+    observations, rewards, terminated, truncated, info = out
+    tensors = [d[side] for d in (observations, rewards, terminated, truncated) for side in ("left", "right")]
+    return tensors + [by_side[side] for by_side in info["reward_terms"].values() for side in ("left", "right")]
 
 
 def pull_objects(envs: list[BimanualEnv], pulled: list[int], rate: float = 0.12) -> None:

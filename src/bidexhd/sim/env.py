@@ -21,6 +21,7 @@ import torch
 from torch import Tensor
 
 from bidexhd.errors import ArgumentError
+from bidexhd.sim.control_slots import ControlSlot, control_slot
 from bidexhd.sim.env_config import EnvConfig
 from bidexhd.sim.fused_post_step import FusedPostStep
 from bidexhd.sim.fused_step import ACTION_MODES, joint_controls
@@ -141,6 +142,8 @@ class BimanualEnv:
             self._build_reference(references, scenes)
         self.prev_action = torch.zeros(2 * num_envs, ACTION_SIZE, device=self.device)
         self.targets = torch.zeros(num_envs, 2 * ACTION_SIZE)
+        self._control_slots = tuple(control_slot(num_envs, self.scene.model.nu) for _ in range(2))
+        self._control_slot = 0  # the slot `step` wrote last
         self.initial_obj_pos = torch.zeros(2 * num_envs, 3, device=self.device)
         self.episode_step = torch.zeros(num_envs, dtype=torch.long, device=self.device)
         self._reference_started = np.zeros(num_envs, np.bool_)
@@ -247,31 +250,33 @@ class BimanualEnv:
 
     def controls(self, actions: dict[str, Tensor]) -> tuple[Tensor, Tensor, np.ndarray]:
         """(clipped actions (N, 44), joint targets (N, 44), MuJoCo ctrl (N, nu)); no side effects."""
-        return self._controls(actions)[:3]
+        out = control_slot(self.num_envs, self.scene.model.nu)
+        self._joint_controls(actions, out, self.residual.copy())
+        return out.action_tensor, out.targets_tensor, out.ctrl
 
-    def _controls(self, actions: dict[str, Tensor]) -> tuple[Tensor, Tensor, np.ndarray, Tensor]:
-        """`controls` and the actions stacked by side (2N, 22) for the next observations' previous action."""
-        n = self.num_envs
+    def _joint_controls(self, actions: dict[str, Tensor], out: ControlSlot, residual: np.ndarray) -> None:
+        """Write the controls of `actions` into `out`, from the current targets; `residual` (N, 44) is updated in
+        place (residual mode's offsets)."""
         left, right = (actions[s].detach().to("cpu", torch.float32).numpy() for s in SIDES)
         if self._feedback is not None:
             left, right = (self._feedback.add_to(s, a) for s, a in zip(SIDES, (left, right), strict=True))
-        action, targets = np.empty((n, 2 * ACTION_SIZE), np.float32), np.empty((n, 2 * ACTION_SIZE), np.float32)
-        stacked, ctrl = np.empty((2 * n, ACTION_SIZE), np.float32), np.zeros((n, self.scene.model.nu))
-        residual = self.residual.copy()  # `controls` has no side effects: `step` keeps the updated offsets
         joint_controls(left, right, self.targets.numpy(), self._low_np, self._span_np, self._smoothing_np,
                        ACTION_MODES[self.config.action_mode], np.float32(self.config.delta_scale),
-                       self._residual_scale, self.reference_next, residual, self._actuators, action, targets, ctrl,
-                       stacked)
-        self._next_residual = residual
-        return torch.from_numpy(action), torch.from_numpy(targets), ctrl, torch.from_numpy(stacked).to(self.device)
+                       self._residual_scale, self.reference_next, residual, self._actuators, out.action,
+                       out.targets, out.ctrl, out.stacked)
 
     def step(self, actions: dict[str, Tensor]):
-        _, self.targets, ctrl, self.prev_action = self._controls(actions)
-        self.residual = self._next_residual
+        """One control step for every env: (observations, rewards, terminated, truncated by side, info).
+        On the fused CPU path the returned tensors are views of buffers that the step after next (or a reset)
+        overwrites, as Isaac Gym's are: they stay valid through the next step; clone what is kept longer."""
+        self._control_slot ^= 1  # the other slot: the targets are written from the current ones
+        out = self._control_slots[self._control_slot]
+        self._joint_controls(actions, out, self.residual)
+        self.targets, self.prev_action = out.targets_tensor, out.stacked_tensor.to(self.device)
         self._apply_assist()
         if self._guide is not None:
             self._guide_objects()
-        blown = self.physics.step(ctrl)  # numpy (cpu) or a device tensor (warp)
+        blown = self.physics.step(out.ctrl)  # numpy (cpu) or a device tensor (warp)
         terms, terminated, truncated, any_done = self._post_step(blown)
         if self._switch_pool is not None:
             self._record_switches()
@@ -599,7 +604,7 @@ class BimanualEnv:
 
     def _observations(self) -> dict[str, Tensor]:
         if self._fused is not None:
-            return self._split(self._fused.current_observations())
+            return self._fused.current_observations()
         q = self._quantities or self._read()
         obs = torch.empty((2 * self.num_envs, self.observation_size), device=self.device)
         index = _both_sides(self.stages.tracking_index(self.task_data.track_length))

@@ -3,18 +3,48 @@
 It gathers the kernel's constant inputs once through public methods (`BimanualEnv.read_columns`,
 `StageTracker.numpy_views`, `EpisodeMetrics.numpy_views`: the kernel updates the stage and metric state in place,
 so it must keep its storage: StageTracker.reset, EpisodeMetrics.finish and the env's episode clock assign in place),
-and hands the step's results back as torch tensors that share the kernel's fresh arrays.
+and hands the step's results back as torch tensors that share the kernel's output arrays.
+
+The outputs live in two slots made once, written in turn by successive steps, with their torch views made once
+too: making fresh arrays and views each step cost ~100 µs per step at 16 envs, right after the physics (BENCHMARKS.md,
+issue 14, session 21). So a step's tensors stay valid through the next step (skrl's memory records them then, beside
+the next step's) and are overwritten by the step after it or by a reset: clone what is kept longer.
 """
 
 from __future__ import annotations
+
+from typing import NamedTuple
 
 import numpy as np
 import torch
 from torch import Tensor
 
 from bidexhd.sim import fused_step as kernel
+from bidexhd.sim.leap_constants import SIDES
 from bidexhd.sim.observation_layout import QUANTITY_SIZE
 from bidexhd.sim.observations import quantity_views
+
+
+class _Slot(NamedTuple):
+    """One step's kernel outputs and the views the env hands out."""
+
+    arrays: kernel.Outputs
+    observations: dict[str, Tensor]  # by side, (N, size) each
+    quantities: dict[str, Tensor]  # observations.quantity_views of the state read
+    terms: dict[str, dict[str, Tensor]]  # {name: {side: (N,)}}
+    terminated: Tensor  # (N, 1) bool
+    truncated: Tensor  # (N, 1) bool
+
+
+def _slot(rows: int, size: int, n: int) -> _Slot:
+    out = kernel.Outputs(np.zeros((rows, QUANTITY_SIZE), np.float32), np.zeros((rows, size), np.float32),
+                         np.zeros((2, len(kernel.TERM_KEYS), n), np.float32), np.zeros((n, 1), np.bool_),
+                         np.zeros((n, 1), np.bool_))
+    observations = dict(zip(SIDES, torch.from_numpy(out.observations).chunk(2, dim=0), strict=True))
+    left, right = (side.unbind(0) for side in torch.from_numpy(out.terms))
+    terms = {name: {"left": a, "right": b} for name, a, b in zip(kernel.TERM_KEYS, left, right, strict=True)}
+    return _Slot(out, observations, quantity_views(torch.from_numpy(out.quantities)), terms,
+                 torch.from_numpy(out.terminated), torch.from_numpy(out.truncated))
 
 
 class FusedPostStep:
@@ -45,41 +75,37 @@ class FusedPostStep:
             self.reference = kernel.ReferenceArrays(placeholder, lengths, placeholder, lengths,
                                                     np.zeros((n, 2 * kernel.JOINTS), np.float32), np.zeros(n, np.int64))
         self._episode_limit = env.episode_limit.numpy()
-        self._shapes = (2 * n, env.observation_size, n)
         self._episode_step, self._no_blow_up = env.episode_step.numpy(), np.zeros(n, np.bool_)
-        self.observations: Tensor | None = None
-        self._quantities: np.ndarray | None = None
+        self._slots = tuple(_slot(2 * n, env.observation_size, n) for _ in range(2))
+        self._current = 0  # the slot of the last run
+        self._fresh = False  # whether that slot's observations are of the physics' current state
 
     def run(self, advance: bool, blown: np.ndarray | None = None) -> tuple[dict, Tensor, Tensor, bool]:
         """Run the kernel on the physics' current state: reward terms {name: {side: (N,)}}, terminated and
-        truncated (N, 1) bool, whether any episode ends; with `advance` False only the observations are
-        refreshed (the rest is then not meaningful)."""
-        rows, size, n = self._shapes
-        out = kernel.Outputs(np.empty((rows, QUANTITY_SIZE), np.float32), np.empty((rows, size), np.float32),
-                             np.zeros((2, len(kernel.TERM_KEYS), n), np.float32), np.zeros((n, 1), np.bool_),
-                             np.zeros((n, 1), np.bool_))
-        env = self.env
+        truncated (N, 1) bool, whether any episode ends; with `advance` False only the slot's state read and
+        observations are refreshed (its terms and flags stay the step's)."""
+        if advance:  # a new step: the other slot, so that the previous step's tensors stay valid through this one
+            self._current ^= 1
+        slot, env = self._slots[self._current], self.env
         done = kernel.post_step(advance, env.physics.state, env.physics.sensordata, self.params, self.layout,
-                                self.task, self.stages, self.metrics, env.prev_action.numpy(), out,
+                                self.task, self.stages, self.metrics, env.prev_action.numpy(), slot.arrays,
                                 self._no_blow_up if blown is None else blown, self._episode_step,
                                 self._episode_limit, self.reference)
-        self.observations, self._quantities = torch.from_numpy(out.observations), out.quantities
-        left, right = (side.unbind(0) for side in torch.from_numpy(out.terms))  # one call makes all six views
-        by_side = {name: {"left": a, "right": b} for name, a, b in zip(kernel.TERM_KEYS, left, right, strict=True)}
-        return by_side, torch.from_numpy(out.terminated), torch.from_numpy(out.truncated), done > 0
+        self._fresh = True
+        return slot.terms, slot.terminated, slot.truncated, done > 0
 
-    def current_observations(self) -> Tensor:
-        """The observations (2N, size) of the physics' current state: the last run's, or a fresh read after
-        restarts."""
-        if self.observations is None:
+    def current_observations(self) -> dict[str, Tensor]:
+        """The observations {side: (N, size)} of the physics' current state: the last run's, or a fresh read
+        after restarts."""
+        if not self._fresh:
             self.run(advance=False)
-        return self.observations
+        return self._slots[self._current].observations
 
     def quantities(self) -> dict[str, Tensor]:
         """The current quantities in BimanualEnv._read's keys and shapes (views, no copies)."""
         self.current_observations()
-        return quantity_views(torch.from_numpy(self._quantities))
+        return self._slots[self._current].quantities
 
     def invalidate(self) -> None:
-        """Some envs were restarted: the cached observations no longer hold."""
-        self.observations = self._quantities = None
+        """Some envs were restarted: the current slot's observations no longer hold."""
+        self._fresh = False

@@ -145,7 +145,8 @@ class MetricArrays(NamedTuple):
 
 
 class Outputs(NamedTuple):
-    """Fresh arrays per step: callers (skrl's memory, the train loop) keep the previous step's tensors."""
+    """One slot of the kernel's outputs (fused_post_step: two slots, written in turn, so that the previous
+    step's tensors stay valid while skrl's memory and the train loop still read them)."""
 
     quantities: np.ndarray  # (2N, QUANTITY_SIZE) float32
     observations: np.ndarray  # (2N, observation size) float32
