@@ -15,6 +15,7 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import numba
 import numpy as np
 import torch
 from torch import Tensor
@@ -79,6 +80,10 @@ class FusedPostStep:
         self._slots = tuple(_slot(2 * n, env.observation_size, n) for _ in range(2))
         self._current = 0  # the slot of the last run
         self._fresh = False  # whether that slot's observations are of the physics' current state
+        # Every argument's type is fixed here (the physics', the env's and the slots' arrays keep their storage), so
+        # the kernel is called through its compiled entry point: the dispatcher's matching of 14 arguments, 8 of them
+        # named tuples, cost ~75 µs per step at 16 envs right after the physics (BENCHMARKS.md, issue 14, session 21).
+        self._post_step = kernel.post_step.compile(tuple(numba.typeof(a) for a in self._arguments(False, None)))
 
     def run(self, advance: bool, blown: np.ndarray | None = None) -> tuple[dict, Tensor, Tensor, bool]:
         """Run the kernel on the physics' current state: reward terms {name: {side: (N,)}}, terminated and
@@ -86,13 +91,18 @@ class FusedPostStep:
         observations are refreshed (its terms and flags stay the step's)."""
         if advance:  # a new step: the other slot, so that the previous step's tensors stay valid through this one
             self._current ^= 1
-        slot, env = self._slots[self._current], self.env
-        done = kernel.post_step(advance, env.physics.state, env.physics.sensordata, self.params, self.layout,
-                                self.task, self.stages, self.metrics, env.prev_action.numpy(), slot.arrays,
-                                self._no_blow_up if blown is None else blown, self._episode_step,
-                                self._episode_limit, self.reference)
+        done = self._post_step(*self._arguments(advance, blown))
         self._fresh = True
+        slot = self._slots[self._current]
         return slot.terms, slot.terminated, slot.truncated, done > 0
+
+    def _arguments(self, advance: bool, blown: np.ndarray | None) -> tuple:
+        env, blown = self.env, self._no_blow_up if blown is None else blown
+        if blown.dtype != np.bool_ or blown.shape != self._no_blow_up.shape or not blown.flags.c_contiguous:
+            raise TypeError(f"FusedPostStep.run: blown must be a contiguous ({self._no_blow_up.size},) bool array")
+        return (advance, env.physics.state, env.physics.sensordata, self.params, self.layout, self.task, self.stages,
+                self.metrics, env.prev_action.numpy(), self._slots[self._current].arrays, blown, self._episode_step,
+                self._episode_limit, self.reference)
 
     def current_observations(self) -> dict[str, Tensor]:
         """The observations {side: (N, size)} of the physics' current state: the last run's, or a fresh read
