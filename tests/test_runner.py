@@ -151,7 +151,8 @@ def test_a_run_writes_config_metrics_and_checkpoints(tmp_path):
     assert payload["stats"]["episodes"] == 2 * (12 // 3)  # an episode per world every 3 steps
     written = json.loads((tmp_path / "config.json").read_text())
     assert written["fake"]["iterations"] == 3 and written["tasks"] == ["task_a", "task_b"]
-    assert written["fake_info"] == 7 and written["world_size"] == 1 and set(written["versions"]) == {"skrl", "torch"}
+    assert written["fake_info"] == 7 and written["world_size"] == 1
+    assert written["machine"]["versions"]["torch"] == torch.__version__ and written["machine"]["cpu_count"] >= 1
     rows = read_metrics_rows(tmp_path)
     assert [r["iteration"] for r in rows] == ["1", "2", "3"] and [r["env_steps"] for r in rows] == ["8", "16", "24"]
     assert list(rows[0])[-2:] == ["loss", "cpu_s"] and float(rows[-1]["r1@0.1"]) == pytest.approx(0.5)

@@ -23,10 +23,12 @@ JSON schema (`schema_version` 1):
                               "episodes_values": {"r1@0.05": [float, ...], ...}}],   # one value per episode
                    "mean": {"r1@0.05": float, ...} | null,           # null when the split is empty
                    "note": str}},                                    # only when empty
-     "unseen": {"splits": [...], "mean": {...}} | null}              # mean of the non-empty test splits' means
+     "unseen": {"splits": [...], "mean": {...}} | null,              # mean of the non-empty test splits' means
+     "machine": {"commit": str | null, "dirty": bool | null, "cpu": str, "versions": {...}, ...}}
+                                                  # where it ran: `utils/provenance.py` (written by write_evaluation)
 
 Files written before the "policy" key existed are teacher evaluations; files written before
-"taskset_fingerprint" (`tasks/fingerprint.py`) existed lack it.
+"taskset_fingerprint" (`tasks/fingerprint.py`) existed lack it, and those before session 23 lack "machine".
 
 A checkpoint is evaluated only on a task set that holds the tasks it trained on (`require_run_tasks`): on
 another one its splits would come out empty, or hold other tasks under the run's name.

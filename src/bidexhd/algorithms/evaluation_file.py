@@ -15,6 +15,8 @@ import os
 from pathlib import Path
 from typing import Any
 
+from bidexhd.utils.provenance import machine_record
+
 EVALUATION_FILE = "evaluation.json"
 
 
@@ -52,7 +54,9 @@ def check_replaceable(out: Path, taskset: str | Path, fingerprint: str, *, task_
 
 
 def write_evaluation(out: Path, result: dict[str, Any], *, overwrite: bool = False) -> Path:
-    """Write `result` to `out` atomically, after `check_replaceable` (now with the result's task ids)."""
+    """Write `result` to `out` atomically, after `check_replaceable` (now with the result's task ids), with
+    the "machine" it ran on (`provenance.machine_record`) unless the result carries one."""
+    result = {**result, "machine": result.get("machine") or machine_record()}
     check_replaceable(out, result["taskset"], result["taskset_fingerprint"], task_ids=evaluated_task_ids(result),
                       overwrite=overwrite)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -13,11 +13,9 @@ from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-import skrl
-import torch
-
 from bidexhd.algorithms.checkpoint import latest_checkpoint, newest_loadable_checkpoint
 from bidexhd.algorithms.resumable import changed_fields, resumable
+from bidexhd.utils.provenance import machine_record
 
 
 def open_run(run_dir: Path, config: Any, kind: str, resume: bool, writer: bool = True) -> dict | None:
@@ -49,8 +47,8 @@ def resume_run_config(run_dir: str | Path, config_cls: type, **changes) -> Any:
 def write_run_config(run_dir: Path, kind: str, config: Any, env: dict[str, Any], tasks: list[str],
                      **extra: Any) -> None:
     """config.json: the run's config under its kind, the env configuration it trains in, its tasks, `extra`
-    entries of the algorithm and the versions of skrl and torch."""
+    entries of the algorithm and where it ran (`provenance.machine_record`: commit, CPU, library versions)."""
     run_dir.mkdir(parents=True, exist_ok=True)
     (run_dir / "config.json").write_text(json.dumps(
         {kind: config.to_dict(), "env": env, "tasks": tasks, **extra,
-         "versions": {"skrl": skrl.__version__, "torch": torch.__version__}}, indent=2, default=list))
+         "machine": machine_record()}, indent=2, default=list))
