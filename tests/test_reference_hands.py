@@ -249,6 +249,7 @@ def test_zero_residual_targets_are_the_reference_and_episodes_fit_the_reference(
     try:
         obs, _ = env.reset(seed=0)
         assert obs["left"].shape[1] == env.observation_size
+        first = obs["left"][0].clone()  # the env's outputs are valid through the next step only (two slots)
         ref = env.reference
         zero = {s: torch.zeros(2, 22) for s in ("left", "right")}
         switched = 0
@@ -267,7 +268,7 @@ def test_zero_residual_targets_are_the_reference_and_episodes_fit_the_reference(
         assert switched > 0
         # the observation ends with the scaled current and next reference joints
         low, span = env._low_np[:22], env._span_np[:22]
-        current = obs["left"][0, -44:-22].numpy()
+        current = first[-44:-22].numpy()
         np.testing.assert_allclose(current, 2 * (ref.stage1[0, 0].numpy() - low) / span - 1, atol=1e-5)
         needed = ref.stage1_length + env.config.u + (env.task_data.track_length - 1) + env.config.episode_margin
         assert torch.equal(env.episode_limit, needed)  # raised from 10: no tracked segment is cut by the time-out
