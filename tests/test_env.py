@@ -173,8 +173,9 @@ def test_a_segment_longer_than_the_episode_ends_by_finishing_not_by_time_out():
         env = BimanualEnv(knives, 1, nthread=1, config=config, tasks=knives.tasks[:1])
         task = knives.tasks[0]
         try:
-            assert env.max_episode_length == (max(10, 150 + config.u + task.track_length - 1 + config.episode_margin)
-                                              if approach else 10)
+            f = config.tracking_frequency(task.fps)  # 2: the default clock plays GRAB 1.5× slower, rounded up
+            assert env.max_episode_length == (max(10, 150 + config.u + (task.track_length - 1) * f
+                                                   + config.episode_margin) if approach else 10)
             env.reset(seed=0)
             zero = {s: torch.zeros(1, 22) for s in env.agents}
             for step in range(1, env.max_episode_length + 1):
@@ -188,4 +189,4 @@ def test_a_segment_longer_than_the_episode_ends_by_finishing_not_by_time_out():
     assert ends[None] == (10, False)  # cut by the time-out
     step, finished = ends[150]
     assert finished, ends  # the segment was played to its end, well before the raised time-out
-    assert abs(step - (EnvConfig().u + task.track_length - 1)) <= 1, (step, task.track_length)
+    assert abs(step - (EnvConfig().u + (task.track_length - 1) * f)) <= 1, (step, task.track_length)

@@ -270,7 +270,8 @@ def test_zero_residual_targets_are_the_reference_and_episodes_fit_the_reference(
         low, span = env._low_np[:22], env._span_np[:22]
         current = first[-44:-22].numpy()
         np.testing.assert_allclose(current, 2 * (ref.stage1[0, 0].numpy() - low) / span - 1, atol=1e-5)
-        needed = ref.stage1_length + env.config.u + (env.task_data.track_length - 1) + env.config.episode_margin
+        needed = (ref.stage1_length + env.config.u + (env.task_data.track_length - 1) * env.task_data.tracking_frequency
+                  + env.config.episode_margin)
         assert torch.equal(env.episode_limit, needed)  # raised from 10: no tracked segment is cut by the time-out
     finally:
         env.close()
@@ -339,3 +340,32 @@ def test_evaluation_config_never_starts_from_a_reference_state(monkeypatch):
     with pytest.raises(Stop):
         policy_kinds.evaluate_checkpoint("run", episodes=1)
     assert seen == [(0.0, False)]
+
+
+def test_a_slower_tracking_clock_slows_the_reference_and_the_env_plays_it():
+    """With EnvConfig.f = 2 the tracked rows (and the human's grasp motion) are the same demonstration at two control
+    steps per frame (the env's clock and its reference agree), and only a reference off the data's own rate gets a
+    new cache key."""
+    task = taskset().tasks[0]
+    scene = build_scenes(taskset(), None, [task])[0]
+    real_time, slower = reference(0), rh.build_reference(scene, task, f=2)
+    assert slower.valid, slower.reason
+    assert len(slower.track) == 2 * (task.track_length - 1) + 1 and len(real_time.track) == task.track_length
+    assert slower.segments["approach"] == real_time.segments["approach"]
+    grasp = [np.diff(r.segments["grasp"])[0] for r in (real_time, slower)]
+    assert grasp[1] > grasp[0]  # the human's grasp motion (frames 0 … g) plays at f too
+    # frame k is row 2k; the tracked wrist slides agree to within the smoothing's reach
+    slides = np.abs(slower.track[::2, :, :3] - real_time.track[:, :, :3])
+    assert np.median(slides) < 0.002 and slides.max() < 0.02
+    config = rh.ReferenceConfig()
+    keys = [rh.cache_key(taskset(), task, scene, config, f) for f in (None, 1, 2)]
+    assert keys[0] == keys[1] != keys[2]
+    for changes in ({"f": 2}, {"tracking_slowdown": 1.5}):  # the public code's 1.5 rounds up to 2 at 50 Hz
+        env = residual_env(**changes)
+        try:
+            assert torch.equal(env.reference.track_length, 2 * (env.task_data.track_length - 1) + 1)
+            assert torch.equal(env.task_data.tracking_frequency, torch.full((2,), 2, dtype=torch.long))
+            np.testing.assert_allclose(env.reference.track_pose[0, : len(slower.track)].numpy(), slower.track[:, 0],
+                                       atol=1e-6)
+        finally:
+            env.close()

@@ -51,7 +51,7 @@ from bidexhd.sim.reference_tensors import (
 from bidexhd.sim.reward import aim_rotation, row_reward
 from bidexhd.sim.scene import build_scenes
 from bidexhd.sim.servo_lead import servo_lags
-from bidexhd.sim.stages import StageTracker, tracking_frequency
+from bidexhd.sim.stages import StageTracker
 from bidexhd.sim.switch_starts import SwitchStatePool
 from bidexhd.sim.task_tensors import SIDES, build_task_tensors, object_identifiers
 from bidexhd.sim.terminations import object_lost, off_track
@@ -99,7 +99,8 @@ class BimanualEnv:
                            or self.config.track_start_share > 0)
         scenes = (build_scenes(taskset, self.config.scene, self.tasks[:num_envs])  # only tasks some env runs
                   if self.backend == "cpu" or needs_reference else None)
-        references = self._references(taskset, scenes) if needs_reference else None
+        frequencies = [self.config.tracking_frequency(t.fps) for t in self.tasks]
+        references = self._references(taskset, scenes, frequencies) if needs_reference else None
         charts = ([r.wrist_chart for r in references] if references is not None
                   else [identity_charts()] * len(self.tasks[:num_envs]))
         self.wrist_charts = np.stack([charts[i % len(charts)] for i in range(num_envs)])
@@ -118,7 +119,6 @@ class BimanualEnv:
             initial = [scene.initial_qpos for scene in scenes]
         self.control_hz = 1.0 / self.scene.config.control_dt
         self._initial_qpos = np.stack([initial[i % len(initial)] for i in range(num_envs)])
-        frequencies = [self.config.f or tracking_frequency(self.control_hz, t.fps) for t in self.tasks]
         self.task_data = build_task_tensors(self.tasks, num_envs, frequencies,
                                             object_identifiers(taskset.tasks, self.config.max_objects), self.device)
         reward = self.config.reward
@@ -171,14 +171,15 @@ class BimanualEnv:
         fused = self.backend == "cpu" and self.device.type == "cpu" and self.config.fused_cpu_step
         self._fused = FusedPostStep(self) if fused else None
 
-    def _references(self, taskset: TaskSet, scenes) -> list[ReferenceHands]:
+    def _references(self, taskset: TaskSet, scenes, frequencies: list[int]) -> list[ReferenceHands]:
         """The reference hands of every task some env runs (residual mode and reference-state starts)."""
         reference_config = self.config.reference
         if reference_config.grasp_search.enabled:  # the search replays this env's own stage switch
             reference_config = replace(reference_config, grasp_search=replace(
                 reference_config.grasp_search, eps_succ=self.config.reward.eps_succ, u=self.config.u))
-        return [reference_hands(taskset, task, scene, reference_config)
-                for task, scene in zip(self.tasks[: self.num_envs], scenes, strict=True)]
+        tasks = self.tasks[: self.num_envs]
+        return [reference_hands(taskset, task, scene, reference_config, f=f)  # at the env's own tracking clock
+                for task, scene, f in zip(tasks, scenes, frequencies[: len(tasks)], strict=True)]
 
     def _build_reference(self, references: list[ReferenceHands], scenes) -> None:
         """Every env's reference joints; in residual mode also its next targets and the episode limits they need."""

@@ -13,7 +13,7 @@ from bidexhd.sim.physics_assist import AssistConfig
 from bidexhd.sim.reference_config import ReferenceConfig
 from bidexhd.sim.reward import RewardConfig
 from bidexhd.sim.scene import SceneConfig
-from bidexhd.sim.stages import DEFAULT_U
+from bidexhd.sim.stages import DEFAULT_U, tracking_frequency
 from bidexhd.sim.warp_config import WarpConfig
 from bidexhd.utils.config_checks import check_count, check_counts, check_number
 
@@ -96,8 +96,15 @@ class EnvConfig:
     u: int = DEFAULT_U
     """Consecutive control steps both objects must stay within ε_succ of their reference to end stage 1."""
     f: int | None = None
-    """Control steps per demonstration step in stage 2; None: the smallest integer that replays the data
-    no faster than real time (1 for 50 Hz GRAB data at 50 Hz control, 2 for 30 fps TACO)."""
+    """Control steps per demonstration step in stage 2; None: the smallest integer that plays the data at least
+    `tracking_slowdown` times slower than real time (at 1.5: 2 for 50 fps GRAB data at 50 Hz control, 3 for 30 fps
+    TACO). The residual reference's tracked rows play at the same f (`tracking_frequency`)."""
+    tracking_slowdown: float = 1.5
+    """How much slower than the human the tracked segment plays where `f` is None. The paper: "assuming that human
+    hands are more flexible than robotic hands, we introduce a constant tracking frequency f"; its public code's
+    f = 3 at 60 Hz for 30 fps data is 1.5, which rounds up to f = 2 on GRAB at 50 Hz (1: real time, f = 1, the
+    default before session 24; BENCHMARKS.md, "A slower tracking clock"). r2 counts the demonstration's l steps
+    whatever the clock."""
     thresholds: tuple[float, ...] = DEFAULT_THRESHOLDS
     """ε values at which r1 and r2 are measured."""
     object_noise: float = 0.01
@@ -141,6 +148,7 @@ class EnvConfig:
                                 f"switch_start_share must be at most 1, got {' + '.join(map(str, shares))}")
         check_counts(self, ("episode_length", "u", "max_objects", "switch_start_capacity"))
         check_count(self, "f", optional=True)
+        check_number(self, "tracking_slowdown", above=0)
         check_counts(self, ("episode_margin", "seed"), minimum=0)
         check_count(self, "approach_steps", minimum=0, optional=True)
         for name in ("hand_smoothing", "wrist_smoothing"):
@@ -151,6 +159,10 @@ class EnvConfig:
         if not self.thresholds or any(isinstance(t, bool) or not isinstance(t, int | float) or not t > 0
                                       for t in self.thresholds):
             raise ArgumentError("EnvConfig", "thresholds", f"must be positive distances, got {self.thresholds!r}")
+
+    def tracking_frequency(self, data_fps: float) -> int:
+        """f for a task recorded at `data_fps`: `f` if set, else the data played `tracking_slowdown` times slower."""
+        return self.f or tracking_frequency(1.0 / self.scene.control_dt, data_fps, self.tracking_slowdown)
 
 
 def without_training_aids(config: EnvConfig, **changes: Any) -> EnvConfig:

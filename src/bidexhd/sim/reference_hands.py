@@ -12,8 +12,8 @@ around the object's simulated start pose S, per side:
    `grip_squeeze` past the retargeted fingers (position-controlled fingers at the surface squeeze nothing);
 3. **carry**: the grasped object moved from S to the reference pose x̂_0 (position lerp, rotation slerp), the
    palm rigidly attached to it: at its end the palm is exactly the retargeted palm of the reference frame;
-4. **track**: the retargeted joints of the tracked segment, at the tracking clock (f control steps per demo frame,
-   linearly interpolated), fingers still squeezed.
+4. **track**: the retargeted joints of the tracked segment, at the tracking clock (f control steps per demo frame:
+   EnvConfig.f, else the data's own rate; linearly interpolated), fingers still squeezed.
 
 With `grasp_approach="preshape"` steps 1–2 instead end the approach at a pre-grasp (the grasp at frame g backed off
 from the object, fingers opened), move straight onto the grasp and close every finger at once; `clear_table` first
@@ -148,8 +148,16 @@ def side_reference(scene: Scene, task: Task, side: str, joints: np.ndarray, solv
     return np.stack(rows), (approach_end, grasp_end), resample(tracked, f)
 
 
-def build_reference(scene: Scene, task: Task, config: ReferenceConfig | None = None) -> ReferenceHands:
-    """The reference of one task in `scene` (uncached; see `reference_hands`)."""
+def reference_frequency(scene: Scene, task: Task, f: int | None = None) -> int:
+    """Control steps per demonstration step of the tracked rows: `f` (EnvConfig.f) if given, else the data's own
+    rate (`stages.tracking_frequency`). The env's tracking clock and its reference must use the same f."""
+    return f or tracking_frequency(1.0 / scene.config.control_dt, task.fps)
+
+
+def build_reference(scene: Scene, task: Task, config: ReferenceConfig | None = None,
+                    f: int | None = None) -> ReferenceHands:
+    """The reference of one task in `scene` (uncached; see `reference_hands`), its tracked segment at `f` control
+    steps per demonstration step (`reference_frequency`)."""
     config = config or ReferenceConfig()
     embodiment = scene.config.embodiment
     try:
@@ -159,7 +167,7 @@ def build_reference(scene: Scene, task: Task, config: ReferenceConfig | None = N
         return _failed(task, embodiment, f"retargeting failed: {error}")
     if not all(np.isfinite(joints[s]).all() for s in leap.SIDES):
         return _failed(task, embodiment, "retargeting gave NaN or inf joints")
-    f = tracking_frequency(1.0 / scene.config.control_dt, task.fps)
+    f = reference_frequency(scene, task, f)
     solver = wrist_solver(scene, task, joints, retargeter, f, config)
     scene = solver.scene  # the grasp search replays on the charted physics
     human = {s: GraspAdjust() for s in leap.SIDES}
@@ -188,7 +196,7 @@ def build_reference(scene: Scene, task: Task, config: ReferenceConfig | None = N
             return tuple(commanded(rows, lags, dt, config.servo_lead) for rows in _rows(build(adjusts)))
 
         towards = towards_objects(task, joints, solver) if config.grasp_search.reach > 0 else None
-        searched, summary = search_grasps(scene, commands, episode_paths(scene, task, config), config.grasp_search,
+        searched, summary = search_grasps(scene, commands, episode_paths(scene, task, config, f), config.grasp_search,
                                           towards, start=start)
         grasp.update(summary)
         choices.insert(0, ("the searched grasp", searched))
@@ -234,8 +242,8 @@ def _rows(reference: ReferenceHands) -> tuple[np.ndarray, np.ndarray]:
     return reference.stage1, reference.track
 
 
-def episode_paths(scene: Scene, task: Task, config: ReferenceConfig) -> EpisodePaths:
-    """Where the episode wants each side's object: the carry path, then the tracked demonstration."""
+def episode_paths(scene: Scene, task: Task, config: ReferenceConfig, f: int | None = None) -> EpisodePaths:
+    """Where the episode wants each side's object: the carry path, then the tracked demonstration at `f`."""
     keys = [leap.HANDED_OBJECT[s] for s in leap.SIDES]
 
     def carry(rows: int) -> np.ndarray:
@@ -243,7 +251,7 @@ def episode_paths(scene: Scene, task: Task, config: ReferenceConfig) -> EpisodeP
 
     return EpisodePaths(carry, np.stack([task.tracked(f"{k}_pos") for k in keys], axis=1),
                         np.stack([task.trajectory[f"{k}_pos"][task.reference] for k in keys]),
-                        tracking_frequency(1.0 / scene.config.control_dt, task.fps))
+                        reference_frequency(scene, task, f))
 
 
 def _assemble(scene: Scene, task: Task, joints: dict[str, np.ndarray], solver: WristSolver, f: int,
@@ -299,18 +307,20 @@ def _failed(task: Task, embodiment: str, reason: str, palm_error: dict | None = 
     return ReferenceHands(task.task_id, embodiment, empty, empty.copy(), {}, False, reason, palm_error or {})
 
 
-def cache_key(taskset: TaskSet, task: Task, scene: Scene, config: ReferenceConfig) -> str:
+def cache_key(taskset: TaskSet, task: Task, scene: Scene, config: ReferenceConfig, f: int | None = None) -> str:
     assets = [taskset.assets[m] for m in (task.tool_mesh, task.object_mesh)]
+    # a reference at the data's own rate keeps the key it had before f was an argument
+    slower = [f] if reference_frequency(scene, task, f) != reference_frequency(scene, task) else []
     return digest(VERSION, task.task_id, task.reference, task.end, task.fps,
                   *(task.trajectory[k] for k in sorted(task.trajectory)), asdict(scene.config), asdict(config),
-                  *(piece for a in assets for piece in a.convex_pieces), scene.initial_qpos)
+                  *(piece for a in assets for piece in a.convex_pieces), scene.initial_qpos, *slower)
 
 
 def reference_hands(taskset: TaskSet, task: Task, scene: Scene, config: ReferenceConfig | None = None,
-                    use_cache: bool = True) -> ReferenceHands:
-    """`build_reference`, cached on disk by task content, scene and config."""
+                    use_cache: bool = True, f: int | None = None) -> ReferenceHands:
+    """`build_reference`, cached on disk by task content, scene, config and f."""
     config = config or ReferenceConfig()
-    path = cache_dir("reference_hands") / f"{cache_key(taskset, task, scene, config)}.npz"
+    path = cache_dir("reference_hands") / f"{cache_key(taskset, task, scene, config, f)}.npz"
     if use_cache and path.exists():
         try:
             with np.load(path, allow_pickle=False) as data:
@@ -321,7 +331,7 @@ def reference_hands(taskset: TaskSet, task: Task, scene: Scene, config: Referenc
                                       wrist_chart=data["wrist_chart"] if "wrist_chart" in data else identity_charts())
         except (OSError, ValueError, KeyError):
             pass  # a damaged cache entry is rebuilt
-    reference = build_reference(scene, task, config)
+    reference = build_reference(scene, task, config, f)
     meta = {"embodiment": reference.embodiment, "segments": reference.segments, "valid": reference.valid,
             "reason": reference.reason, "palm_error": reference.palm_error, "grasp": reference.grasp}
     if use_cache:

@@ -13,9 +13,10 @@ The transition and the clocks are the elementwise functions below (`stage_transi
 same code for one env (sim/elementwise.py), so the machine is written once.
 
 Defaults: u = 10 control steps (0.2 s at 50 Hz), long enough that an object passing through the
-ε-ball does not count as a hold. f comes from `tracking_frequency`: TACO at 30 fps and 50 Hz control give
-f = 2 (25 fps, 1.2× slower than real time); GRAB at 50 fps gives f = 1. The paper gives neither value;
-the public code uses u = f = 3 at 60 Hz (30 fps data replayed 1.5× slower), an earlier version u = 10.
+ε-ball does not count as a hold. f comes from `tracking_frequency` with EnvConfig.tracking_slowdown = 1.5, the
+public code's: GRAB at 50 fps and 50 Hz control gives f = 2 (25 fps, 2× slower than real time), TACO at 30 fps
+f = 3 (16.7 fps). The paper gives neither value; the public code uses u = f = 3 at 60 Hz (30 fps data replayed
+1.5× slower), an earlier version u = 10.
 """
 
 from __future__ import annotations

@@ -129,9 +129,11 @@ class Viewer:
 
     def _reference_palm_paths(self) -> list[np.ndarray]:
         """The residual reference's palm positions per side over a whole episode; [] when the task has none."""
+        from bidexhd.sim.env_config import EnvConfig
         from bidexhd.sim.reference_hands import reference_hands
 
-        reference = reference_hands(self.taskset, self.task, self.scene)
+        config = EnvConfig(scene=self.scene.config)  # the env's default clock, which its reference plays at
+        reference = reference_hands(self.taskset, self.task, self.scene, f=config.tracking_frequency(self.task.fps))
         if not reference.valid:
             return []
         rows = np.concatenate([reference.stage1, reference.track])
