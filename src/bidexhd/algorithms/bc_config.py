@@ -7,7 +7,7 @@ from typing import Any
 
 from bidexhd.algorithms.student_config import ImitationConfig
 from bidexhd.algorithms.teacher_config import TeacherConfig
-from bidexhd.sim.env_config import EnvConfig
+from bidexhd.sim.env_config import ENV_DEFAULTS, EnvConfig
 from bidexhd.sim.retarget import RetargetConfig
 from bidexhd.tasks.taskset import DEFAULT_TASKSET
 from bidexhd.utils.config_checks import check_count, check_counts
@@ -26,6 +26,8 @@ class BCConfig(ImitationConfig):
     """How the human hands are retargeted to joint trajectories (mink IK, `bidexhd.sim.retarget`)."""
     env_overrides: dict[str, Any] = field(default_factory=dict)
     """EnvConfig fields to change, dotted for nested ones (as for teachers); the same env replays and evaluates."""
+    env_defaults: int = ENV_DEFAULTS
+    """The generation of EnvConfig defaults the overrides apply to (as for teachers: TeacherConfig.env_defaults)."""
     num_envs: int = 32
     """Worlds of the rollouts that measure r1/r2 while training (env i → Train task i mod M)."""
     rollouts: int = 8
@@ -48,7 +50,12 @@ class BCConfig(ImitationConfig):
 
     def env_recipe(self) -> TeacherConfig:
         """The env configuration as the teacher config that produces it (checkpoints carry it for evaluation)."""
-        return TeacherConfig(taskset=self.taskset, seed=self.seed, env_overrides=dict(self.env_overrides))
+        return TeacherConfig(taskset=self.taskset, seed=self.seed, env_overrides=dict(self.env_overrides),
+                             env_defaults=self.env_defaults)
 
     def env_config(self) -> EnvConfig:
         return self.env_recipe().env_config()
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any], where: str | None = None) -> BCConfig:
+        return super().from_dict({"env_defaults": 1, **data}, where)  # saved before env_defaults: generation 1

@@ -8,7 +8,7 @@ import typing
 from dataclasses import dataclass, field
 from typing import Any, Literal
 
-from bidexhd.sim.env_config import EnvConfig, apply_overrides
+from bidexhd.sim.env_config import ENV_DEFAULTS, EnvConfig, apply_overrides, former_defaults
 from bidexhd.tasks.taskset import DEFAULT_TASKSET
 from bidexhd.utils.config_checks import check_counts, check_number, check_sizes, config_from_mapping
 
@@ -105,6 +105,9 @@ class TeacherConfig:
     """Paper Table 4 ablations, mapped onto EnvConfig.reward (use_stage1 / use_grasp_centre / use_bonus)."""
     env_overrides: dict[str, Any] = field(default_factory=dict)
     """EnvConfig fields to change, dotted for nested ones: {"episode_length": 200, "reward.gate": "or"}."""
+    env_defaults: int = ENV_DEFAULTS
+    """The generation of EnvConfig defaults the overrides apply to (`env_config.ENV_DEFAULTS`); a config saved before
+    the field existed is generation 1, and `env_config` restores the defaults it ran under."""
     device: str = "cpu"
     """Torch device of the learner."""
     torch_threads: int | None = 1
@@ -147,14 +150,14 @@ class TeacherConfig:
         config = EnvConfig(seed=self.seed)
         for name, value in ABLATIONS[self.ablation].items():
             setattr(config.reward, name, value)
-        return apply_overrides(config, self.env_overrides)
+        return apply_overrides(config, {**former_defaults(self.env_defaults), **self.env_overrides})
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)
 
     @classmethod
     def from_dict(cls, data: dict[str, Any], where: str | None = None) -> TeacherConfig:
-        return config_from_mapping(cls, data, where)
+        return config_from_mapping(cls, {"env_defaults": 1, **data}, where)  # saved before env_defaults: 1
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), indent=2)

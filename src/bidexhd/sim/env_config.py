@@ -165,6 +165,24 @@ class EnvConfig:
         return self.f or tracking_frequency(1.0 / self.scene.control_dt, data_fps, self.tracking_slowdown)
 
 
+ENV_DEFAULTS = 2
+"""The generation of EnvConfig's defaults, bumped whenever one changes. Run configs (TeacherConfig, BCConfig) store
+only their overrides, so each records the generation it was made under and an older run is rebuilt with the
+defaults it ran under (`former_defaults`): its checkpoint evaluates in the env it was trained in."""
+
+_RESTORED = {2: {"tracking_slowdown": 1.0}}
+"""Generation → the overrides that restore the defaults before it (2, session 24: the 1.5× slower tracking clock)."""
+
+
+def former_defaults(generation: int) -> dict[str, Any]:
+    """The EnvConfig overrides that give a run made under defaults `generation` the defaults it ran under."""
+    restore: dict[str, Any] = {}
+    for changed in sorted(_RESTORED, reverse=True):  # the older generation's value wins
+        if generation < changed:
+            restore.update(_RESTORED[changed])
+    return restore
+
+
 def without_training_aids(config: EnvConfig, **changes: Any) -> EnvConfig:
     """A copy that starts every episode from the task's true initial state in the true physics and runs it to the
     end: no reference-state or switch-state starts, no early termination off the track, no physics assist.
