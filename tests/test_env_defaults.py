@@ -1,6 +1,6 @@
-"""A run config saved under older EnvConfig defaults is rebuilt with the defaults it ran under (env_config.ENV_DEFAULTS):
-session 24 made the tracking clock 1.5× slower than real time, and a checkpoint trained at real time must still be
-evaluated at real time."""
+"""A run config saved under older EnvConfig defaults is rebuilt with the defaults it ran under
+(env_config.ENV_DEFAULTS): session 24 made the tracking clock 1.5× slower than real time, and a checkpoint trained
+at real time must still be evaluated at real time."""
 
 from __future__ import annotations
 
