@@ -89,7 +89,8 @@ def test_the_controller_fades_linearly_and_needs_steps_to_fade_over():
 def run_on_track(stiffness: float, steps: int = 30, object_steps: int = 100_000, share: float = 1.0):
     """Envs started on the tracked path with the hands holding their pose; (mean object–target distance per step,
     the env)."""
-    config = EnvConfig(object_noise=0.0, seed=3, track_start_share=share,
+    # the real-time clock (f = 1), at which the pull was measured: a slower path leaves less to pull the objects along
+    config = EnvConfig(object_noise=0.0, seed=3, track_start_share=share, tracking_slowdown=1.0,
                        assist=AssistConfig(object_stiffness=stiffness, object_steps=object_steps))
     env = BimanualEnv(taskset(), 4, nthread=1, config=config, tasks=taskset().tasks)
     env.reset(seed=1)

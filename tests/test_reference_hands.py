@@ -33,9 +33,10 @@ def taskset() -> TaskSet:
 
 
 @functools.cache
-def reference(index: int = 0) -> rh.ReferenceHands:
+def reference(index: int = 0, f: int | None = None) -> rh.ReferenceHands:
+    """Task `index`'s reference at f control steps per demo frame (None: the data's own rate, one row per frame)."""
     task = taskset().tasks[index]
-    return rh.build_reference(build_scenes(taskset(), None, [task])[0], task)
+    return rh.build_reference(build_scenes(taskset(), None, [task])[0], task, f=f)
 
 
 def test_kinematic_replay_keeps_the_palms_within_the_validation_tolerance():
@@ -160,7 +161,8 @@ def test_with_a_servo_lead_the_env_commands_the_led_rows_and_starts_from_the_pos
         np.testing.assert_allclose(ref.stage1[0, :length].numpy(), expected[:, 0], atol=1e-5)
         np.testing.assert_allclose(ref.stage1[2, :length].numpy(), expected[:, 1], atol=1e-5)
         assert np.abs(expected - pose).max() > 0.01  # the approach moves: the commands lead it
-        np.testing.assert_allclose(ref.stage1_pose[0, :length].numpy(), reference(0).stage1[:, 0], atol=1e-6)
+        f = int(env.task_data.tracking_frequency[0])  # the env's clock, which its reference is built at
+        np.testing.assert_allclose(ref.stage1_pose[0, :length].numpy(), reference(0, f).stage1[:, 0], atol=1e-6)
     finally:
         env.close()
 
@@ -348,7 +350,7 @@ def test_a_slower_tracking_clock_slows_the_reference_and_the_env_plays_it():
     new cache key."""
     task = taskset().tasks[0]
     scene = build_scenes(taskset(), None, [task])[0]
-    real_time, slower = reference(0), rh.build_reference(scene, task, f=2)
+    real_time, slower = reference(0), reference(0, 2)
     assert slower.valid, slower.reason
     assert len(slower.track) == 2 * (task.track_length - 1) + 1 and len(real_time.track) == task.track_length
     assert slower.segments["approach"] == real_time.segments["approach"]

@@ -87,7 +87,8 @@ def test_starts_inside_stage_2_are_not_recorded_as_switches():
 
 
 def test_fused_and_torch_steps_agree_with_switch_starts():
-    with fused_and_torch(make_env, num_envs=4, switch_start_share=0.7) as envs:
+    # at the real-time clock the knife tasks' episodes end inside the 60 steps, so switches are recorded and reused
+    with fused_and_torch(make_env, num_envs=4, switch_start_share=0.7, tracking_slowdown=1.0) as envs:
         infos = assert_fused_matches_torch(envs, steps=60, seed=5, generator_seed=2, outputs=4)
         assert sum(len(info["episode"]["task_index"]) for info in infos if "episode" in info) > 0
         assert envs[0]._switch_pool.count.tolist() == envs[1]._switch_pool.count.tolist()
