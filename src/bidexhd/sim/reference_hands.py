@@ -13,7 +13,8 @@ around the object's simulated start pose S, per side:
 3. **carry**: the grasped object moved from S to the reference pose x̂_0 (position lerp, rotation slerp), the
    palm rigidly attached to it: at its end the palm is exactly the retargeted palm of the reference frame;
 4. **track**: the retargeted joints of the tracked segment, at the tracking clock (f control steps per demo frame:
-   EnvConfig.f, else the data's own rate; linearly interpolated), fingers still squeezed.
+   the env passes its own, `EnvConfig.tracking_frequency`; without one, the data's own rate; linearly
+   interpolated), fingers still squeezed.
 
 With `grasp_approach="preshape"` steps 1–2 instead end the approach at a pre-grasp (the grasp at frame g backed off
 from the object, fingers opened), move straight onto the grasp and close every finger at once; `clear_table` first
@@ -149,8 +150,8 @@ def side_reference(scene: Scene, task: Task, side: str, joints: np.ndarray, solv
 
 
 def reference_frequency(scene: Scene, task: Task, f: int | None = None) -> int:
-    """Control steps per demonstration step of the tracked rows: `f` (EnvConfig.f) if given, else the data's own
-    rate (`stages.tracking_frequency`). The env's tracking clock and its reference must use the same f."""
+    """Control steps per demonstration step of the tracked rows: `f` if given (the env passes its own clock,
+    `EnvConfig.tracking_frequency`), else the data's own rate. The env's clock and its reference must agree."""
     return f or tracking_frequency(1.0 / scene.config.control_dt, task.fps)
 
 
