@@ -86,6 +86,44 @@ def test_replay_costs_follow_the_stage_clock_and_charge_a_late_switch():
     np.testing.assert_allclose(late, 5 * config.eps_succ / 40, atol=2e-3)
 
 
+def test_perturbed_starts_move_only_the_objects_and_a_candidate_costs_its_mean_over_them():
+    from bidexhd.sim.grasp_search import perturbed_starts
+
+    scene, _ = scene_and_task()
+    config = GraspSearchConfig(hold_steps=5, u=10, starts=4, start_noise=0.01)
+    starts = perturbed_starts(scene, config)
+    assert starts.shape == (4, scene.model.nq)
+    np.testing.assert_array_equal(starts[0], scene.initial_qpos)
+    moved = np.flatnonzero((starts[1:] != scene.initial_qpos).any(axis=0))
+    xy = [scene.sides[s].object_qpos_adr + i for s in leap.SIDES for i in (0, 1)]
+    assert sorted(moved) == sorted(xy) and np.abs(starts[1:] - scene.initial_qpos).max() <= 0.01
+    np.testing.assert_array_equal(perturbed_starts(scene, config), starts)  # the same starts for every search
+    sides = [scene.sides[s] for s in leap.SIDES]
+    still = np.stack([scene.initial_qpos[s.qpos_adr] for s in sides])[None].repeat(30, 0)
+    resting = np.stack([scene.initial_qpos[s.object_qpos_adr : s.object_qpos_adr + 3] for s in sides])
+    on_path = EpisodePaths(lambda rows: np.repeat(resting[None], rows, 0), np.repeat(resting[None], 5, 0), resting, 1)
+    each = np.stack([replay_costs(scene, [(still, still)], on_path, config, starts[i : i + 1])[0] for i in range(4)])
+    # held still, each object rests where it was put: its cost is that start's offset from the path
+    offsets = np.stack([[np.linalg.norm(starts[i, a : a + 2] - scene.initial_qpos[a : a + 2])
+                         for a in (s.object_qpos_adr for s in sides)] for i in range(4)])
+    np.testing.assert_allclose(each, offsets, atol=3e-3)
+    assert offsets[1:].min() > 0 and each[0].max() < 3e-3
+    together = replay_costs(scene, [(still, still), (still, still)], on_path, config, starts)
+    np.testing.assert_allclose(together, np.repeat(each.mean(axis=0)[None], 2, 0), atol=1e-9)
+
+
+def test_perturbed_starts_enter_the_cache_key_only_when_used():
+    scene, task = scene_and_task()
+
+    def key(**search) -> str:
+        return rh.cache_key(taskset(), task, scene, rh.ReferenceConfig(grasp_search=GraspSearchConfig(**search)))
+
+    exact = key(enabled=True)
+    assert key(enabled=True, start_noise=0.02) == exact  # unused, so references searched before keep their keys
+    assert key(enabled=True, starts=4) != exact != key(enabled=True, starts=4, start_noise=0.02)
+    assert "starts" not in GraspSearchConfig().keyed() and GraspSearchConfig(starts=4).keyed()["starts"] == 4
+
+
 def test_the_search_never_chooses_worse_than_the_human_grasp_and_is_reproducible():
     scene, task = scene_and_task()
     config = rh.ReferenceConfig(grasp_search=SMALL)

@@ -174,9 +174,10 @@ class BimanualEnv:
     def _references(self, taskset: TaskSet, scenes, frequencies: list[int]) -> list[ReferenceHands]:
         """The reference hands of every task some env runs (residual mode and reference-state starts)."""
         reference_config = self.config.reference
-        if reference_config.grasp_search.enabled:  # the search replays this env's own stage switch
+        if reference_config.grasp_search.enabled:  # the search replays this env's own stage switch and reset noise
             reference_config = replace(reference_config, grasp_search=replace(
-                reference_config.grasp_search, eps_succ=self.config.reward.eps_succ, u=self.config.u))
+                reference_config.grasp_search, eps_succ=self.config.reward.eps_succ, u=self.config.u,
+                start_noise=self.config.object_noise))
         tasks = self.tasks[: self.num_envs]
         return [reference_hands(taskset, task, scene, reference_config, f=f)  # at the env's own tracking clock
                 for task, scene, f in zip(tasks, scenes, frequencies[: len(tasks)], strict=True)]

@@ -16,13 +16,18 @@ reference by more than `hold_steps`. Candidate 0 is the starting grasp (the huma
 table: `ReferenceConfig.clear_table`), so the chosen grasp is never worse than it by this cost. Later rounds sample
 around the best. The two sides are scored on their own objects and chosen independently (the shared stage clock
 couples them only through the switch).
+
+Evaluation resets every object up to `EnvConfig.object_noise` (1 cm) off its start, and a grasp that holds from the
+exact start may miss from there. With `starts` > 1 every candidate is also replayed from `starts` − 1 perturbed
+starts, drawn as the env draws its reset noise and shared by all candidates (common random numbers, so they compare
+on the same starts), and its cost is the mean over all its starts.
 """
 
 from __future__ import annotations
 
 import os
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 from scipy.spatial.transform import Rotation
@@ -57,7 +62,31 @@ class GraspSearchConfig:
     """m: the stage switch's ε; the env sets it to its EnvConfig.reward.eps_succ."""
     u: int = 10
     """Steps both objects must stay within ε_succ for the switch; the env sets it to its EnvConfig.u."""
+    starts: int = 1
+    """Replays per candidate: the exact start, then `starts` − 1 with each object's x and y moved by a uniform draw in
+    ±`start_noise` (module doc); the cost is their mean. 1: the exact start only."""
+    start_noise: float = 0.01
+    """m: the perturbed starts' bound; the env sets it to its EnvConfig.object_noise."""
     seed: int = 0
+
+    def keyed(self) -> dict:
+        """The fields that change a search's result (its cache key): `start_noise` only with perturbed starts, and
+        `starts` only when above 1, so references searched before they existed keep their keys."""
+        fields = asdict(self)
+        if self.starts <= 1:
+            del fields["starts"], fields["start_noise"]
+        return fields
+
+
+def perturbed_starts(scene: Scene, config: GraspSearchConfig) -> np.ndarray:
+    """(starts, nq): the scene's exact start, then `starts` − 1 with every object's x, y moved as the env's reset
+    noise moves them (uniform in ±start_noise), from their own generator so the candidates' draws stay as they were."""
+    rng = np.random.default_rng([config.seed, 1])
+    starts = np.repeat(scene.initial_qpos[None], max(config.starts, 1), 0)
+    for side in leap.SIDES:
+        adr = scene.sides[side].object_qpos_adr
+        starts[1:, adr : adr + 2] += rng.uniform(-config.start_noise, config.start_noise, (len(starts) - 1, 2))
+    return starts
 
 
 @dataclass(frozen=True)
@@ -105,17 +134,21 @@ def _sample(rng: np.random.Generator, around: GraspAdjust, config: GraspSearchCo
 
 
 def replay_costs(scene: Scene, references: list[tuple[np.ndarray, np.ndarray]], paths: EpisodePaths,
-                 config: GraspSearchConfig) -> np.ndarray:
+                 config: GraspSearchConfig, starts: np.ndarray | None = None) -> np.ndarray:
     """(candidates, 2): each side's cost (module doc) of every candidate reference (stage-1 rows (L1, 2, 22),
-    tracked rows (L2, 2, 22)), replayed from the scene's start without noise. As in the env, the control of step k
-    is the row its index rule gives at k + 1, and the tracking clock starts at the switch."""
+    tracked rows (L2, 2, 22)), the mean over its replays from `starts` ((S, nq); default: the scene's exact start).
+    As in the env, the control of step k is the row its index rule gives at k + 1, and the tracking clock starts at
+    the switch."""
+    starts = scene.initial_qpos[None] if starts is None else starts
+    candidates = len(references)
+    references = references * len(starts)  # world s · candidates + c: candidate c from start s
     sides = [scene.sides[s] for s in leap.SIDES]
     actuators = np.concatenate([s.actuator_ids for s in sides])
     low, high = (np.concatenate([s.ctrl_range[:, i] for s in sides]) for i in (0, 1))
     n = len(references)
-    # every candidate is its own world, so the threads change the wall time only, never a cost
+    # every replay is its own world, so the threads change the wall time only, never a cost
     physics = BatchedPhysics([scene.model] * n, scene.config.substeps, min(n, os.cpu_count() or 1))
-    physics.set_state(np.arange(n), np.repeat(scene.initial_qpos[None], n, 0))
+    physics.set_state(np.arange(n), np.repeat(starts, candidates, 0))
     carry = [paths.carry(len(stage1)) for stage1, _ in references]
     track_steps = (len(paths.track) - 1) * paths.f + 1
     deadline = np.array([len(stage1) + config.hold_steps for stage1, _ in references])
@@ -146,7 +179,7 @@ def replay_costs(scene: Scene, references: list[tuple[np.ndarray, np.ndarray]], 
     physics.close()
     costs = total / counted[:, None]
     costs[failed] = np.inf
-    return costs
+    return costs.reshape(len(starts), candidates, 2).mean(axis=0)
 
 
 def search_grasps(scene: Scene, build: Builder, paths: EpisodePaths, config: GraspSearchConfig,
@@ -156,6 +189,7 @@ def search_grasps(scene: Scene, build: Builder, paths: EpisodePaths, config: Gra
     side). `towards`: per side the unit vector, in the human palm's frame, to its object's centre (used with
     `config.reach`). `start`: the grasp the search starts from (default: the placed human grasp itself)."""
     rng = np.random.default_rng(config.seed)
+    starts = perturbed_starts(scene, config)
     best = dict(start) if start else {s: GraspAdjust() for s in leap.SIDES}
     best_cost = {s: np.inf for s in leap.SIDES}
     human_cost = {}
@@ -164,7 +198,7 @@ def search_grasps(scene: Scene, build: Builder, paths: EpisodePaths, config: Gra
         reach = towards if towards is not None and config.reach > 0 and round_index == 0 else {}
         candidates = [dict(best)] + [{s: _sample(rng, best[s], config, scale, reach.get(s)) for s in leap.SIDES}
                                      for _ in range(config.candidates - 1)]
-        costs = replay_costs(scene, [build(adjusts) for adjusts in candidates], paths, config)
+        costs = replay_costs(scene, [build(adjusts) for adjusts in candidates], paths, config, starts)
         for s_index, side in enumerate(leap.SIDES):
             if round_index == 0:
                 human_cost[side] = float(costs[0, s_index])

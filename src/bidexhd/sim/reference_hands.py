@@ -313,7 +313,8 @@ def cache_key(taskset: TaskSet, task: Task, scene: Scene, config: ReferenceConfi
     # a reference at the data's own rate keeps the key it had before f was an argument
     slower = [f] if reference_frequency(scene, task, f) != reference_frequency(scene, task) else []
     return digest(VERSION, task.task_id, task.reference, task.end, task.fps,
-                  *(task.trajectory[k] for k in sorted(task.trajectory)), asdict(scene.config), asdict(config),
+                  *(task.trajectory[k] for k in sorted(task.trajectory)), asdict(scene.config),
+                  {**asdict(config), "grasp_search": config.grasp_search.keyed()},
                   *(piece for a in assets for piece in a.convex_pieces), scene.initial_qpos, *slower)
 
 
