@@ -63,6 +63,7 @@ def test_the_quickstart_teacher_is_the_residual_recipe_and_its_replay_uses_the_s
     env = config.env_config()
     assert config.init_std == 0.2 and config.rollouts == 32 and env.action_mode == "residual"
     assert env.reference.grasp_approach == "preshape" and env.reference.grasp_search.enabled
+    assert env.reference.grasp_search.starts == 8  # grasps chosen over the evaluation's reset noise too
     assert env.reward.scales.action == 2.0 and env.assist.scales(0) == (1.0, 1.0)  # no physics assist
     replay = next(s for s in stages if s.kind == "baseline" and s.settings["baseline"] == "replay").settings
     assert replay["env_overrides"] == {k: v for k, v in teacher["env_overrides"].items() if k != "action_mode"}

@@ -56,9 +56,11 @@ class QuickstartBudget:
 
 
 RESIDUAL_RECIPE = {"reference.grasp_approach": "preshape", "reference.grasp_search.enabled": True,
-                   "reward.scales.action": 2.0}
+                   "reference.grasp_search.starts": 8, "reward.scales.action": 2.0}
 """The residual teacher of session 14 (BENCHMARKS.md, "Grasps that hold in the replay"): the pre-shaped approach
-and searched grasps in its reference, and a residual-magnitude weight of 2 that keeps it near the replay."""
+and searched grasps in its reference, and a residual-magnitude weight of 2 that keeps it near the replay. The grasps
+are chosen over 8 starts, the exact one and 7 with the evaluation's reset noise (session 25: on this group the
+replay's Train r2 rises from 0.670 to 0.775, a 15-CPU-minute teacher's from 0.676 to 0.802)."""
 
 BUDGETS = {
     # sized on the 2-core development machine (BENCHMARKS.md, "Quickstart"): 7.3 minutes in all on idle cores with
