@@ -63,8 +63,8 @@ are chosen over 8 starts, the exact one and 7 with the evaluation's reset noise 
 replay's Train r2 rises from 0.670 to 0.775, a 15-CPU-minute teacher's from 0.676 to 0.802)."""
 
 BUDGETS = {
-    # sized on the 2-core development machine (BENCHMARKS.md, "Quickstart"): 7.3 minutes in all on idle cores with
-    # an empty reference cache (session 15). A student iteration of 32 envs × 512 points took 33 s there, 16 envs ×
+    # sized on the 2-core development machine (BENCHMARKS.md, "Quickstart"): 11.1 minutes in all on idle cores with
+    # an empty reference cache (session 25, the 8-start grasp search of its 6 tasks included). A student iteration of 32 envs × 512 points took 33 s there, 16 envs ×
     # 128 points 1.7 s.
     # the teacher: 100 iterations × 64 envs × 32 steps (BENCHMARKS.md, session 15: at 8 steps per iteration the
     # residual teacher walks off its replay; at 32 it stays above it)
