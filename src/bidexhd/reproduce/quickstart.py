@@ -60,12 +60,13 @@ RESIDUAL_RECIPE = {"reference.grasp_approach": "preshape", "reference.grasp_sear
 """The residual teacher of session 14 (BENCHMARKS.md, "Grasps that hold in the replay"): the pre-shaped approach
 and searched grasps in its reference, and a residual-magnitude weight of 2 that keeps it near the replay. The grasps
 are chosen over 8 starts, the exact one and 7 with the evaluation's reset noise (session 25: on this group the
-replay's Train r2 rises from 0.670 to 0.775, a 15-CPU-minute teacher's from 0.676 to 0.802)."""
+replay's Train r2 rises from 0.670 to 0.775, the teacher's from 0.676 (session 24) to 0.802 and 0.639
+on two seeds)."""
 
 BUDGETS = {
     # sized on the 2-core development machine (BENCHMARKS.md, "Quickstart"): 11.1 minutes in all on idle cores with
-    # an empty reference cache (session 25, the 8-start grasp search of its 6 tasks included). A student iteration of 32 envs × 512 points took 33 s there, 16 envs ×
-    # 128 points 1.7 s.
+    # an empty reference cache (session 25, the 8-start grasp search of its 6 tasks included). A student iteration of
+    # 32 envs × 512 points took 33 s there, 16 envs × 128 points 1.7 s.
     # the teacher: 100 iterations × 64 envs × 32 steps (BENCHMARKS.md, session 15: at 8 steps per iteration the
     # residual teacher walks off its replay; at 32 it stays above it)
     "small": QuickstartBudget(name="small", teacher_iterations=100, teacher_rollouts=32, teacher_envs=64,
