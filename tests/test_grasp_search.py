@@ -122,6 +122,8 @@ def test_perturbed_starts_enter_the_cache_key_only_when_used():
     assert key(enabled=True, start_noise=0.02) == exact  # unused, so references searched before keep their keys
     assert key(enabled=True, starts=4) != exact != key(enabled=True, starts=4, start_noise=0.02)
     assert "starts" not in GraspSearchConfig().keyed() and GraspSearchConfig(starts=4).keyed()["starts"] == 4
+    with pytest.raises(ValueError, match="starts"):
+        GraspSearchConfig(starts=0)
 
 
 def test_the_search_never_chooses_worse_than_the_human_grasp_and_is_reproducible():

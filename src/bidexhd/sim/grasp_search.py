@@ -35,6 +35,7 @@ from scipy.spatial.transform import Rotation
 from bidexhd.sim import leap_constants as leap
 from bidexhd.sim.physics import BatchedPhysics
 from bidexhd.sim.scene import Scene
+from bidexhd.utils.config_checks import check_count, check_number
 
 
 @dataclass(kw_only=True)
@@ -69,11 +70,15 @@ class GraspSearchConfig:
     """m: the perturbed starts' bound; the env sets it to its EnvConfig.object_noise."""
     seed: int = 0
 
+    def __post_init__(self) -> None:
+        check_count(self, "starts")
+        check_number(self, "start_noise", minimum=0)
+
     def keyed(self) -> dict:
         """The fields that change a search's result (its cache key): `start_noise` only with perturbed starts, and
         `starts` only when above 1, so references searched before they existed keep their keys."""
         fields = asdict(self)
-        if self.starts <= 1:
+        if self.starts == 1:
             del fields["starts"], fields["start_noise"]
         return fields
 
@@ -82,7 +87,7 @@ def perturbed_starts(scene: Scene, config: GraspSearchConfig) -> np.ndarray:
     """(starts, nq): the scene's exact start, then `starts` − 1 with every object's x, y moved as the env's reset
     noise moves them (uniform in ±start_noise), from their own generator so the candidates' draws stay as they were."""
     rng = np.random.default_rng([config.seed, 1])
-    starts = np.repeat(scene.initial_qpos[None], max(config.starts, 1), 0)
+    starts = np.repeat(scene.initial_qpos[None], config.starts, 0)
     for side in leap.SIDES:
         adr = scene.sides[side].object_qpos_adr
         starts[1:, adr : adr + 2] += rng.uniform(-config.start_noise, config.start_noise, (len(starts) - 1, 2))
